@@ -1,0 +1,37 @@
+"""railstab: stability of railway vehicles described by Lagrange equations of the first kind.
+
+Pipeline: model file -> :func:`load_model` (validated :class:`Model`) ->
+:func:`assemble` (:class:`SystemMatrices` M, B, C, F, K, L) -> :func:`formulate`
+(state matrix A(V), ``projector`` or ``nullspace``) -> :func:`modes`
+(:class:`ModalAnalysis`: eigenvalues, kinds, shapes, labels, verdict).
+"""
+
+from .assembly import SystemMatrices, assemble, point_jacobian
+from .creep import hertz_contact, kalker_coefficients
+from .errors import ModelError, RailstabError, RailstabWarning, RequestError
+from .formulation import Formulation, formulate
+from .model import Model, bundled_models, load_model, model_from_dict
+from .modes import ModalAnalysis, Mode, modes
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Formulation",
+    "ModalAnalysis",
+    "Mode",
+    "Model",
+    "ModelError",
+    "RailstabError",
+    "RailstabWarning",
+    "RequestError",
+    "SystemMatrices",
+    "assemble",
+    "bundled_models",
+    "formulate",
+    "hertz_contact",
+    "kalker_coefficients",
+    "load_model",
+    "model_from_dict",
+    "modes",
+    "point_jacobian",
+]

@@ -1,0 +1,212 @@
+"""The ``railstab`` command: a thin layer over the Python API.
+
+Exit status: 0 done (whatever the verdict), 2 bad input or usage (a message
+naming the file, the key and what was expected; no traceback), 1 internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import warnings
+
+from . import __version__
+from .errors import ModelError, RailstabError, RailstabWarning, RequestError
+
+DEFAULT_MODEL = "paper-18-100"
+EXIT_OK, EXIT_INTERNAL, EXIT_USAGE = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse's own errors: usage + message, exit 2
+        self.print_usage(sys.stderr)
+        raise SystemExit(_fail(f"{message}"))
+
+
+def _fail(message: str) -> int:
+    print(f"railstab: error: {message}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def _common(p: argparse.ArgumentParser, formats=("table", "json")) -> None:
+    p.add_argument("model", nargs="?", default=None, metavar="MODEL",
+                   help=f"model file or bundled model name (default: {DEFAULT_MODEL}, variant SAJ)")
+    p.add_argument("--variant", help="variant of the model file (A+B applies A then B)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a parameter or key path, e.g. --set conicity=0.2 "
+                        "--set 'connections.axlebox-*.stiffness.x=2e8' (repeatable)")
+    p.add_argument("--format", choices=formats, default="table", help="output format (default table)")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="railstab", description="Stability of railway vehicles by Lagrange equations of the "
+                "first kind: eigenvalues, mode shapes, verdict.",
+                epilog="Run 'railstab COMMAND --help' for a command's options.")
+    p.add_argument("--version", action="version", version=f"railstab {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    m = sub.add_parser("modes", help="eigenvalues, classification, mode shapes and the stability verdict",
+                       description="Eigen-analysis at one speed (the paper's Tables 2 and 3).")
+    _common(m, ("table", "json", "csv"))
+    m.add_argument("--speed", help="speed, m/s or with units ('100 km/h'); default the model's")
+    m.add_argument("--method", choices=("projector", "nullspace"), default="projector",
+                   help="projector: the paper's Q-projected A (2n states); nullspace: q = N z (default projector)")
+    m.add_argument("--shapes", nargs="?", const="least", default=None, metavar="J[,J...]",
+                   help="print mode shapes (Table 3) of modes J (default: the least stable one)")
+    m.add_argument("--all", action="store_true", help="list zero and spurious eigenvalues one by one")
+    m.add_argument("--plot", metavar="FILE", help="plot the eigenvalues in the complex plane (png, svg, pdf)")
+
+    c = sub.add_parser("check", help="validate a model and summarise it (coordinates, constraints, rank)",
+                       description="Validate a model file and summarise it.")
+    _common(c)
+
+    ms = sub.add_parser("models", help="list the bundled models", description="List the bundled models.")
+    ms.add_argument("--format", choices=("table", "json"), default="table")
+    return p
+
+
+def _load(args):
+    from .model import load_model, parse_override
+
+    overrides = [parse_override(s) for s in args.overrides]
+    name = args.model or DEFAULT_MODEL
+    return load_model(name, variant=args.variant, overrides=overrides)
+
+
+def _speed(text: str | None) -> float | None:
+    if text is None:
+        return None
+    from .units import to_si
+
+    try:
+        v = to_si(text, "speed")
+    except ModelError as exc:
+        raise RequestError(f"--speed: {exc.message}") from None
+    if not v > 0:
+        raise RequestError(f"--speed: the speed must be positive, got {text!r}")
+    return v
+
+
+def _indices(text: str, result) -> list[int]:
+    if text == "least":
+        worst = result.least_stable
+        return [worst.index] if worst else []
+    if text == "all":
+        return [m.index for m in result.physical]
+    out = []
+    for part in text.split(","):
+        try:
+            j = int(part)
+        except ValueError:
+            raise RequestError(f"--shapes: expected mode numbers like 2,8, got {text!r}") from None
+        if not 1 <= j <= len(result.modes):
+            raise RequestError(f"--shapes: there is no mode {j} (modes are numbered 1 to {len(result.modes)})")
+        out.append(j)
+    return out
+
+
+def _cmd_modes(args) -> int:
+    from .modes import modes
+    from .output import modes_csv, modes_table, shapes_table, to_json
+
+    model = _load(args)
+    result = modes(model, speed=_speed(args.speed), method=args.method)
+    if args.format == "json":
+        print(to_json(result.to_dict()))
+    elif args.format == "csv":
+        sys.stdout.write(modes_csv(result))
+    else:
+        print(modes_table(result, show_all=args.all))
+        if args.shapes:
+            print()
+            print(shapes_table(result, _indices(args.shapes, result)))
+    if args.plot:
+        _plot(result, args.plot)
+    return EXIT_OK
+
+
+def _plot(result, path: str) -> None:
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in (".png", ".svg", ".pdf"):
+        raise RequestError(f"--plot: expected a .png, .svg or .pdf file, got {path!r}")
+    try:
+        import matplotlib
+    except ImportError:
+        raise RequestError("--plot needs matplotlib: pip install 'railstab[plot]'") from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ax = result.plot()
+    try:
+        ax.figure.savefig(path, bbox_inches="tight")
+    except OSError as exc:
+        raise RequestError(f"--plot: cannot write {path!r}: {exc}") from None
+    finally:
+        plt.close(ax.figure)
+    print(f"wrote {path}", file=sys.stderr)
+
+
+def _cmd_check(args) -> int:
+    from .assembly import assemble
+    from .formulation import formulate
+    from .output import check_report, check_table, to_json
+
+    model = _load(args)
+    report = check_report(model, formulate(assemble(model), "projector"))
+    print(to_json(report) if args.format == "json" else check_table(report))
+    return EXIT_OK
+
+
+def _cmd_models(args) -> int:
+    from .model import bundled_models
+    from .output import models_table, to_json
+
+    info = bundled_models()
+    print(to_json(info) if args.format == "json" else models_table(info))
+    return EXIT_OK
+
+
+def _cmd_none(parser) -> int:
+    from .modes import modes
+
+    parser.print_help()
+    print()
+    print(modes(DEFAULT_MODEL).summary())
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``railstab`` console script; returns the exit status."""
+    parser = _parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        tag = "warning" if issubclass(category, RailstabWarning) else category.__name__
+        print(f"railstab: {tag}: {message}", file=sys.stderr)
+
+    warnings.showwarning = show
+    try:
+        if args.command is None:
+            return _cmd_none(parser)
+        return {"modes": _cmd_modes, "check": _cmd_check, "models": _cmd_models}[args.command](args)
+    except RailstabError as exc:
+        return _fail(str(exc))
+    except BrokenPipeError:  # e.g. piped into head
+        return EXIT_OK
+    except KeyboardInterrupt:
+        print("railstab: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - last resort: exit 1, traceback on request
+        if os.environ.get("RAILSTAB_DEBUG"):
+            raise
+        print(f"railstab: internal error: {type(exc).__name__}: {exc} "
+              "(set RAILSTAB_DEBUG=1 for a traceback; please report it)", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

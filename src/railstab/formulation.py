@@ -1,0 +1,275 @@
+"""Formulations: from the matrices of the equations of motion to a state matrix A(V).
+
+Two formulations that must give the same physical spectrum:
+
+``projector`` (the paper's)
+    Q = I - M^-1 L^T (L M^-1 L^T)^-1 L and, with the state (q', q),
+
+        A = [[-Q M^-1 (B + F), -Q M^-1 (C + K)],
+             [ I,               0             ]]      (2n states)
+
+    Q M^-1 = M^-1 - X S^-1 X^T with X = M^-1 L^T, S = L X is formed with
+    Cholesky solves, never with an explicit inverse.
+
+``nullspace``
+    q = N z with N an orthonormal basis of ker L (SVD), and the reduced system
+    N^T M N z'' + N^T (B + F) N z' + N^T (C + K) N z = 0 of 2 (n - rank L) states.
+
+Both split A(V) = A0 + A1 / V once, so that forming A at another speed is one
+scaled matrix addition.
+
+Redundant constraints (rank L below its row count) are detected with a
+relative tolerance (:data:`RANK_TOL`, on rows scaled to unit length), named, and
+dropped with a :class:`~railstab.errors.RailstabWarning`.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from .assembly import SystemMatrices
+from .errors import RailstabWarning, RequestError
+
+__all__ = [
+    "Formulation",
+    "ProjectorFormulation",
+    "NullspaceFormulation",
+    "formulate",
+    "independent_constraints",
+    "zero_multiplicity",
+    "RANK_TOL",
+    "METHODS",
+]
+
+#: Relative tolerance of the rank decision on L: a row (scaled to unit length) is
+#: dependent when its distance from the span of the rows kept before it is below this.
+RANK_TOL = 1e-9
+
+#: Relative tolerance of the rank decisions of :func:`zero_multiplicity`, against the
+#: largest singular value of the balanced state matrix.
+ZERO_RANK_TOL = 1e-10
+
+METHODS = ("projector", "nullspace")
+
+
+def independent_constraints(constraints: np.ndarray, names: list[str], tol: float = RANK_TOL):
+    """Split the rows of L into independent ones and dependent (redundant) ones.
+
+    Rows are taken in order; a row is kept when, scaled to unit length, its
+    distance from the span of the rows kept so far exceeds ``tol``.
+
+    Returns
+    -------
+    kept : ndarray (r, n)
+        Independent rows of L (r = rank L).
+    kept_names, dropped_names : list of str
+    """
+    basis: list[np.ndarray] = []
+    kept, kept_names, dropped = [], [], []
+    for row, name in zip(constraints, names):
+        norm = np.linalg.norm(row)
+        if norm == 0.0:
+            dropped.append(name)
+            continue
+        u = row / norm
+        for b in basis:
+            u = u - (b @ u) * b
+        for b in basis:  # second pass for orthogonality
+            u = u - (b @ u) * b
+        res = np.linalg.norm(u)
+        if res > tol:
+            basis.append(u / res)
+            kept.append(row)
+            kept_names.append(name)
+        else:
+            dropped.append(name)
+    n = constraints.shape[1]
+    return (np.array(kept) if kept else np.zeros((0, n))), kept_names, dropped
+
+
+def zero_multiplicity(a: np.ndarray, tol: float = ZERO_RANK_TOL) -> int:
+    """Algebraic multiplicity of the eigenvalue 0 of ``a``, from the dimensions of ker a^j.
+
+    The matrix is balanced (a diagonal similarity, which keeps its Jordan
+    structure), then ker a^j is grown by the staircase
+    ker a^j = {x : a x in ker a^(j-1)} with SVD rank decisions relative to the
+    largest singular value (``tol``).  This is what the null space knows: the
+    number of physical zero eigenvalues, without looking at the cluster of
+    perturbed eigenvalues around zero.
+    """
+    ab, _ = sla.matrix_balance(a, permute=False)
+    size = ab.shape[0]
+    smax = np.linalg.norm(ab, 2)
+    if smax == 0.0:
+        return size
+    z = np.zeros((size, 0))
+    while True:
+        proj = ab - z @ (z.conj().T @ ab)
+        _, s, vh = np.linalg.svd(proj)
+        null = vh[s <= tol * smax].conj().T
+        if null.shape[1] <= z.shape[1] or null.shape[1] == size:
+            return max(null.shape[1], z.shape[1])
+        z = null
+
+
+@dataclass
+class Formulation:
+    """A state matrix A(V) = A0 + A1 / V and how its eigenvectors map to q.
+
+    Attributes
+    ----------
+    method : str
+        ``"projector"`` or ``"nullspace"``.
+    matrices : SystemMatrices
+    constant : ndarray
+        A0, the speed-independent part of A.
+    inverse_speed : ndarray
+        A1, the part of A proportional to 1/V (creep damping).
+    constraints : ndarray (r, n)
+        The independent rows of L.
+    constraint_names, dropped_constraints : list of str
+    basis : ndarray (n, k)
+        For ``nullspace``, N (q = N z); for ``projector``, the identity.
+    physical_zeros : int
+        Algebraic multiplicity of p = 0 in the constrained (reduced) system.
+    """
+
+    method: str
+    matrices: SystemMatrices
+    constant: np.ndarray
+    inverse_speed: np.ndarray
+    constraints: np.ndarray
+    constraint_names: list[str]
+    dropped_constraints: list[str]
+    basis: np.ndarray
+    physical_zeros: int = 0
+    _reduced_constant: np.ndarray | None = field(default=None, repr=False)
+    _reduced_inverse_speed: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def rank(self) -> int:
+        """rank L."""
+        return self.constraints.shape[0]
+
+    @property
+    def states(self) -> int:
+        """Size of A."""
+        return self.constant.shape[0]
+
+    @property
+    def positions(self) -> int:
+        """Number of position states (the second half of the state vector)."""
+        return self.states // 2
+
+    def state_matrix(self, speed: float) -> np.ndarray:
+        """A at ``speed`` (m/s)."""
+        if not speed > 0:
+            raise RequestError(f"the speed must be positive, got {speed!r} m/s")
+        return self.constant + self.inverse_speed * (1.0 / speed)
+
+    def state_matrices(self, speeds) -> np.ndarray:
+        """A stacked over ``speeds`` (m/s), shape (len(speeds), states, states)."""
+        v = np.asarray(speeds, dtype=float).reshape(-1)
+        if np.any(~(v > 0)):
+            raise RequestError("every speed must be positive")
+        return self.constant[None] + self.inverse_speed[None] * (1.0 / v)[:, None, None]
+
+    def coordinates_of(self, vectors: np.ndarray) -> np.ndarray:
+        """Position part of eigenvectors of A, in all n coordinates (gamma)."""
+        pos = vectors[self.positions:]
+        return self.basis @ pos if self.method == "nullspace" else pos
+
+    def constraint_residual(self, gamma: np.ndarray) -> np.ndarray:
+        """||L gamma|| / (||L|| ||gamma||) per column of gamma (0 when unconstrained)."""
+        if self.rank == 0:
+            return np.zeros(gamma.shape[1])
+        num = np.linalg.norm(self.constraints @ gamma, axis=0)
+        den = np.linalg.norm(self.constraints, 2) * np.linalg.norm(gamma, axis=0)
+        return num / np.where(den > 0, den, 1.0)
+
+
+def _constraints(sm: SystemMatrices):
+    kept, names, dropped = independent_constraints(sm.constraints, sm.constraint_names)
+    if dropped:
+        warnings.warn(
+            f"redundant constraints: rank L = {kept.shape[0]} < {sm.constraints.shape[0]} rows; "
+            f"dropped the dependent row(s) {', '.join(dropped)}",
+            RailstabWarning, stacklevel=3)
+    return kept, names, dropped
+
+
+def _null_basis(lmat: np.ndarray, n: int) -> np.ndarray:
+    if lmat.shape[0] == 0:
+        return np.eye(n)
+    _, _, vh = np.linalg.svd(lmat)
+    return vh[lmat.shape[0]:].T.copy()
+
+
+def _second_order(mass, damping, creep, stiffness):
+    """A0, A1 of [[-M^-1 D, -M^-1 K], [I, 0]] with D = damping + creep / V."""
+    k = mass.shape[0]
+    cho = sla.cho_factor(mass)
+    rhs = np.hstack([damping, creep, stiffness])
+    sol = sla.cho_solve(cho, rhs)
+    a0 = np.zeros((2 * k, 2 * k))
+    a1 = np.zeros((2 * k, 2 * k))
+    a0[:k, :k] = -sol[:, :k]
+    a1[:k, :k] = -sol[:, k:2 * k]
+    a0[:k, k:] = -sol[:, 2 * k:]
+    a0[k:, :k] = np.eye(k)
+    return a0, a1
+
+
+def _reduced(sm: SystemMatrices, basis: np.ndarray):
+    n_ = basis
+    return _second_order(n_.T @ sm.mass @ n_, n_.T @ sm.damping @ n_,
+                         n_.T @ sm.creep_damping @ n_, n_.T @ sm.total_stiffness() @ n_)
+
+
+def _check_mass(sm: SystemMatrices) -> None:
+    d = np.diag(sm.mass)
+    if np.any(~(d > 0)):
+        bad = [c for c, v in zip(sm.coordinates, d) if not v > 0]
+        raise RequestError(f"the mass matrix is not positive definite (coordinates {', '.join(bad)})")
+
+
+def formulate(sm: SystemMatrices, method: str = "projector") -> Formulation:
+    """Build the state matrix of a system by the chosen method.
+
+    Parameters
+    ----------
+    sm : SystemMatrices
+    method : {"projector", "nullspace"}
+
+    Returns
+    -------
+    Formulation
+    """
+    if method not in METHODS:
+        raise RequestError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+    _check_mass(sm)
+    lmat, names, dropped = _constraints(sm)
+    n = sm.n
+    basis = _null_basis(lmat, n)
+    r0, r1 = _reduced(sm, basis)
+    zeros = zero_multiplicity(r0 + r1)  # at V = 1 m/s; the zero structure does not depend on V > 0
+    if method == "nullspace":
+        return Formulation("nullspace", sm, r0, r1, lmat, names, dropped, basis, zeros, r0, r1)
+    cho = sla.cho_factor(sm.mass)
+    rhs = np.hstack([sm.damping, sm.creep_damping, sm.total_stiffness()])
+    sol = sla.cho_solve(cho, rhs)                      # M^-1 [B, F1, C + K]
+    if lmat.shape[0]:
+        x = sla.cho_solve(cho, lmat.T)                 # X = M^-1 L^T
+        s_cho = sla.cho_factor(lmat @ x)               # S = L M^-1 L^T
+        sol = sol - x @ sla.cho_solve(s_cho, lmat @ sol)   # Q M^-1 [...] = (I - X S^-1 L) M^-1 [...]
+    a0 = np.zeros((2 * n, 2 * n))
+    a1 = np.zeros((2 * n, 2 * n))
+    a0[:n, :n] = -sol[:, :n]
+    a1[:n, :n] = -sol[:, n:2 * n]
+    a0[:n, n:] = -sol[:, 2 * n:]
+    a0[n:, :n] = np.eye(n)
+    return Formulation("projector", sm, a0, a1, lmat, names, dropped, np.eye(n), zeros, r0, r1)

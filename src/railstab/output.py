@@ -1,0 +1,234 @@
+"""Output: engineer's tables (the paper's Tables 2 and 3), JSON and CSV."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+
+import numpy as np
+
+from .formulation import Formulation
+from .model import Model
+from .modes import ModalAnalysis, Mode
+
+__all__ = [
+    "format_eigenvalue",
+    "modes_table",
+    "shapes_table",
+    "modes_csv",
+    "to_json",
+    "check_report",
+    "check_table",
+    "models_table",
+]
+
+
+def to_json(doc) -> str:
+    """JSON text with NaN and infinity written as null."""
+    def clean(x):
+        if isinstance(x, float) and not math.isfinite(x):
+            return None
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(v) for v in x]
+        if isinstance(x, np.generic):
+            return clean(x.item())
+        return x
+    return json.dumps(clean(doc), indent=2)
+
+
+def _g(x: float, digits: int = 4) -> str:
+    if x == 0:
+        return "0"
+    return f"{x:.{digits}g}"
+
+
+def format_eigenvalue(p: complex, pair: bool = False, digits: int = 4) -> str:
+    """``-2.33 ± 17.3i`` for a pair, ``1.24 + 11.9i`` for one member, ``-990`` for a real one."""
+    if p.imag == 0:
+        return _g(p.real, digits)
+    if pair:
+        return f"{_g(p.real, digits)} ± {_g(abs(p.imag), digits)}i"
+    return f"{_g(p.real, digits)} {'-' if p.imag < 0 else '+'} {_g(abs(p.imag), digits)}i"
+
+
+def _rows(result: ModalAnalysis, show_all: bool):
+    """Rows of Table 2: complex pairs on one row; the zero cluster summarised unless show_all."""
+    modes = result.modes
+    rows = []
+    i = 0
+    while i < len(modes):
+        m = modes[i]
+        if m.kind != "physical" and not show_all:
+            same = [x for x in modes[i:] if x.kind == m.kind]
+            j0, j1 = same[0].index, same[-1].index
+            big = max(abs(x.eigenvalue) for x in same)
+            rows.append((f"{j0}..{j1}" if j1 > j0 else f"{j0}", f"0 (|p| < {big:.0e})" if big else "0",
+                         "", "", f"{m.kind} ({len(same)})", m.label))
+            i += len(same)
+            continue
+        nxt = modes[i + 1] if i + 1 < len(modes) else None
+        if (m.kind == "physical" and m.eigenvalue.imag > 0 and nxt is not None and nxt.kind == m.kind
+                and abs(nxt.eigenvalue - m.eigenvalue.conjugate()) <= 1e-9 * max(abs(m.eigenvalue), 1.0)):
+            rows.append((f"{m.index}, {nxt.index}", format_eigenvalue(m.eigenvalue, pair=True),
+                         f"{m.frequency_hz:.4g}", _damping(m), m.kind, m.label))
+            i += 2
+            continue
+        rows.append((f"{m.index}", format_eigenvalue(m.eigenvalue), f"{m.frequency_hz:.4g}", _damping(m),
+                     m.kind, m.label))
+        i += 1
+    return rows
+
+
+def _damping(m: Mode) -> str:
+    return "" if not math.isfinite(m.damping_ratio) else f"{m.damping_ratio:.4f}"
+
+
+def _table(header, rows, align=None) -> str:
+    widths = [max(len(str(h)), *(len(str(r[k])) for r in rows)) if rows else len(str(h))
+              for k, h in enumerate(header)]
+    align = align or ["<"] * len(header)
+    def line(cells):
+        return "  ".join(f"{str(c):{a}{w}}" for c, a, w in zip(cells, align, widths)).rstrip()
+    out = [line(header), line(["-" * w for w in widths])]
+    out += [line(r) for r in rows]
+    return "\n".join(out)
+
+
+def _title(result: ModalAnalysis) -> str:
+    m = result.model
+    v = result.speed
+    var = f", variant {m.variant}" if m.variant else ""
+    return f"{m.name}{var}\nV = {v:.4g} m/s ({v * 3.6:.4g} km/h), method {result.method}"
+
+
+def modes_table(result: ModalAnalysis, show_all: bool = False) -> str:
+    """The eigenvalue table in the form of the paper's Table 2, with the verdict."""
+    f = result.formulation
+    c = result.counts()
+    head = [
+        _title(result),
+        f"{len(result.coordinates)} coordinates, {f.matrices.constraints.shape[0]} constraint rows "
+        f"(rank {f.rank}); {f.states} eigenvalues: {c['physical']} physical, {c['zero']} zero, "
+        f"{c['spurious']} spurious",
+        "",
+    ]
+    table = _table(("j", "p_j (1/s)", "Hz", "damping", "kind", "label"), _rows(result, show_all),
+                   align=["<", ">", ">", ">", "<", "<"])
+    worst = result.least_stable
+    tail = ["", f"verdict: {result.verdict.upper()}"]
+    if worst is not None:
+        tail[-1] += (f"; least stable mode j = {worst.index}: p = {format_eigenvalue(worst.eigenvalue)} 1/s, "
+                     f"{worst.frequency_hz:.3g} Hz ({worst.label}); margin {result.margin:.4g} 1/s")
+    for note in result.notes:
+        tail.append(f"note: {note}")
+    return "\n".join(head) + table + "\n" + "\n".join(tail)
+
+
+def shapes_table(result: ModalAnalysis, indices) -> str:
+    """Mode shapes in the form of the paper's Table 3: |gamma| and arg gamma per coordinate."""
+    chosen = [result.modes[j - 1] for j in indices]
+    header = ["coordinate"]
+    for m in chosen:
+        header += [f"j={m.index} |γ|", "arg γ"]
+    rows = []
+    for k, coord in enumerate(result.coordinates):
+        row = [coord]
+        for m in chosen:
+            g = m.shape[k]
+            if abs(g) < 5e-3:
+                row += ["", ""]
+            else:
+                row += [f"{abs(g):.2f}", f"{np.angle(g):.2f}"]
+        rows.append(row)
+    lines = ["Mode shapes (largest component 1 at argument 0; blank below 0.005):"]
+    for m in chosen:
+        lines.append(f"  j={m.index}: p = {format_eigenvalue(m.eigenvalue)} 1/s, {m.kind}, {m.label}")
+    return "\n".join(lines) + "\n\n" + _table(header, rows, align=["<"] + [">"] * (len(header) - 1))
+
+
+def modes_csv(result: ModalAnalysis) -> str:
+    """One row per eigenvalue: j, re, im, frequency_hz, damping_ratio, kind, label, constraint_residual."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["j", "re", "im", "frequency_hz", "damping_ratio", "kind", "label", "constraint_residual"])
+    for m in result.modes:
+        w.writerow([m.index, repr(m.eigenvalue.real), repr(m.eigenvalue.imag), f"{m.frequency_hz:.10g}",
+                     "" if not math.isfinite(m.damping_ratio) else f"{m.damping_ratio:.10g}", m.kind, m.label,
+                     f"{m.constraint_residual:.3e}"])
+    return buf.getvalue()
+
+
+def check_report(model: Model, form: Formulation) -> dict:
+    """A summary of a validated model (``railstab check --format json``)."""
+    sm = form.matrices
+    coords = []
+    for b in model.bodies:
+        for d in b.dofs:
+            coords.append({"name": f"{b.name}.{d}", "inertia": b.inertia(d)})
+    return {
+        "model": model.name,
+        "source": model.source,
+        "variant": model.variant,
+        "variants": model.variants,
+        "speed": model.speed,
+        "valid": True,
+        "coordinates": [c["name"] for c in coords],
+        "inertia": {c["name"]: c["inertia"] for c in coords},
+        "bodies": [{"name": b.name, "label": b.label, "kind": "wheelset" if b.is_wheelset else "body",
+                    "dofs": list(b.dofs)} for b in model.bodies],
+        "wheelsets": [{"name": w.name, "f11": w.f11, "f22": w.f22, "conicity": w.conicity,
+                       "rolling_radius": w.rolling_radius, "half_contact_distance": w.half_contact_distance,
+                       "creep": w.creep_origin} for w in model.wheelsets],
+        "connections": [{"name": c.name, "between": list(c.between), "rigid": list(c.rigid),
+                         "stiffness": dict(c.stiffness), "damping": dict(c.damping)} for c in model.connections],
+        "constraints": {"rows": int(sm.constraints.shape[0]), "rank": int(form.rank),
+                        "names": list(sm.constraint_names), "dropped": list(form.dropped_constraints)},
+        "states": {"projector": 2 * sm.n, "nullspace": 2 * (sm.n - form.rank)},
+        "physical_zero_eigenvalues": int(form.physical_zeros),
+    }
+
+
+def check_table(report: dict) -> str:
+    """Human-readable form of :func:`check_report`."""
+    r = report
+    lines = [f"{r['model']}  ({r['source']})"]
+    if r["variant"]:
+        lines.append(f"variant: {r['variant']}")
+    if r["speed"]:
+        lines.append(f"default speed: {r['speed']:.4g} m/s ({r['speed'] * 3.6:.4g} km/h)")
+    lines.append(f"OK: the model is valid. {len(r['coordinates'])} coordinates, "
+                 f"{r['constraints']['rows']} constraint rows, rank {r['constraints']['rank']}")
+    lines.append("")
+    rows = [(i + 1, c, f"{r['inertia'][c]:.6g}") for i, c in enumerate(r["coordinates"])]
+    lines.append(_table(("q", "coordinate", "inertia (kg or kg m^2)"), rows, ["<", "<", ">"]))
+    if r["wheelsets"]:
+        lines.append("")
+        rows = [(w["name"], f"{w['f11']:.4g}", f"{w['f22']:.4g}", f"{w['conicity']:.4g}", w["creep"])
+                for w in r["wheelsets"]]
+        lines.append(_table(("wheelset", "f11 (N)", "f22 (N)", "conicity", "creep from"), rows,
+                            ["<", ">", ">", ">", "<"]))
+    lines.append("")
+    rows = [(c["name"], " - ".join(c["between"]), ", ".join(c["rigid"]) or "-",
+             ", ".join(f"{k}={v:.4g}" for k, v in c["stiffness"].items()) or "-",
+             ", ".join(f"{k}={v:.4g}" for k, v in c["damping"].items()) or "-") for c in r["connections"]]
+    if rows:
+        lines.append(_table(("connection", "between", "rigid", "stiffness", "damping"), rows))
+    cons = r["constraints"]
+    lines.append("")
+    lines.append(f"constraint rows: {', '.join(cons['names']) or 'none'}")
+    if cons["dropped"]:
+        lines.append(f"redundant rows dropped: {', '.join(cons['dropped'])}")
+    lines.append(f"states: projector {r['states']['projector']}, null space {r['states']['nullspace']}; "
+                 f"physical zero eigenvalues: {r['physical_zero_eigenvalues']}")
+    if r["variants"]:
+        lines.append("variants: " + "; ".join(f"{k} ({v})" if v else k for k, v in r["variants"].items()))
+    return "\n".join(lines)
+
+
+def models_table(models: dict[str, dict]) -> str:
+    rows = [(name, info["title"], ", ".join(info["variants"]) or "-") for name, info in models.items()]
+    return _table(("model", "title", "variants"), rows)

@@ -1,0 +1,101 @@
+"""Quantities with units: strings such as ``"100 km/h"`` converted to SI with a dimension check.
+
+pint is imported only when a string actually has to be parsed, so a model that
+gives plain SI numbers never pays for it.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+from .errors import ModelError
+
+__all__ = ["DIMENSIONS", "to_si", "parse_quantity"]
+
+# name -> (pint dimensionality as {base: exponent}, SI unit shown in messages)
+DIMENSIONS: dict[str, tuple[dict[str, int], str]] = {
+    "dimensionless": ({}, "1"),
+    "length": ({"[length]": 1}, "m"),
+    "area": ({"[length]": 2}, "m^2"),
+    "mass": ({"[mass]": 1}, "kg"),
+    "inertia": ({"[mass]": 1, "[length]": 2}, "kg*m^2"),
+    "force": ({"[mass]": 1, "[length]": 1, "[time]": -2}, "N"),
+    "pressure": ({"[mass]": 1, "[length]": -1, "[time]": -2}, "Pa"),
+    "speed": ({"[length]": 1, "[time]": -1}, "m/s"),
+    "stiffness": ({"[mass]": 1, "[time]": -2}, "N/m"),
+    "angular_stiffness": ({"[mass]": 1, "[length]": 2, "[time]": -2}, "N*m/rad"),
+    "damping": ({"[mass]": 1, "[time]": -1}, "N*s/m"),
+    "angular_damping": ({"[mass]": 1, "[length]": 2, "[time]": -1}, "N*m*s/rad"),
+}
+
+
+@lru_cache(maxsize=1)
+def _registry():
+    import pint  # deferred: costs a few tenths of a second
+
+    return pint.UnitRegistry()
+
+
+@lru_cache(maxsize=4096)
+def parse_quantity(text: str) -> tuple[float, tuple[tuple[str, int], ...]]:
+    """Parse ``text`` with pint and return (SI magnitude, dimensionality).
+
+    Raises
+    ------
+    ValueError
+        If the text is not a number with known units.
+    """
+    import pint
+
+    ureg = _registry()
+    try:
+        q = ureg.Quantity(text)
+    except (pint.errors.PintError, SyntaxError, TypeError, ValueError, AttributeError, KeyError) as exc:
+        raise ValueError(str(exc)) from None
+    q = q.to_base_units()
+    mag = q.magnitude
+    if not isinstance(mag, (int, float)):
+        raise ValueError("not a single number")
+    dims = tuple(sorted((str(k), int(v)) for k, v in q.dimensionality.items()))
+    return float(mag), dims
+
+
+def to_si(value, dimension: str, *, source: str | None = None, key: str | None = None) -> float:
+    """Convert a model value to a float in SI units.
+
+    Parameters
+    ----------
+    value : int, float or str
+        A number (taken as SI) or a string with units such as ``"2 MN/m"``.
+    dimension : str
+        One of :data:`DIMENSIONS` (``"stiffness"``, ``"mass"``, ...).
+    source, key : str, optional
+        Where the value came from, for the error message.
+
+    Returns
+    -------
+    float
+        The value in SI units (radians count as 1).
+
+    Raises
+    ------
+    ModelError
+        If the value is not a finite number of the expected dimension.
+    """
+    expected, unit = DIMENSIONS[dimension]
+    what = f"a {dimension.replace('_', ' ')} ({unit})"
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise ModelError(f"expected {what}, got {value!r}", source, key)
+    if isinstance(value, str):
+        try:
+            mag, dims = parse_quantity(value.strip())
+        except ValueError as exc:
+            raise ModelError(f"expected {what}, got {value!r} ({exc})", source, key) from None
+        if dict(dims) != expected:
+            raise ModelError(f"expected {what}, got {value!r} of another dimension", source, key)
+        value = mag
+    value = float(value)
+    if not math.isfinite(value):
+        raise ModelError(f"expected a finite {dimension.replace('_', ' ')}, got {value!r}", source, key)
+    return value
