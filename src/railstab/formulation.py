@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
+from scipy.linalg import lapack
 
 from .assembly import SystemMatrices
 from .errors import RailstabWarning, RequestError
@@ -65,7 +66,8 @@ def independent_constraints(constraints: np.ndarray, names: list[str], tol: floa
     Returns
     -------
     kept : ndarray (r, n)
-        Independent rows of L (r = rank L).
+        Independent rows of L (r = rank L), each scaled to unit length (scaling a
+        row changes neither the constraint nor Q, and keeps L M^-1 L^T well scaled).
     kept_names, dropped_names : list of str
     """
     basis: list[np.ndarray] = []
@@ -83,7 +85,7 @@ def independent_constraints(constraints: np.ndarray, names: list[str], tol: floa
         res = np.linalg.norm(u)
         if res > tol:
             basis.append(u / res)
-            kept.append(row)
+            kept.append(row / norm)
             kept_names.append(name)
         else:
             dropped.append(name)
@@ -149,6 +151,7 @@ class Formulation:
     physical_zeros: int = 0
     _reduced_constant: np.ndarray | None = field(default=None, repr=False)
     _reduced_inverse_speed: np.ndarray | None = field(default=None, repr=False)
+    _lwork: int | None = field(default=None, repr=False)
 
     @property
     def rank(self) -> int:
@@ -177,6 +180,33 @@ class Formulation:
         if np.any(~(v > 0)):
             raise RequestError("every speed must be positive")
         return self.constant[None] + self.inverse_speed[None] * (1.0 / v)[:, None, None]
+
+    def eigenvalues(self, speeds) -> np.ndarray:
+        """Eigenvalues of A at each speed, shape (len(speeds), states); one LAPACK call
+        (dgeev, no eigenvectors) per speed, looped in C over the stack."""
+        v = np.asarray(speeds, dtype=float).reshape(-1)
+        if v.size == 1:
+            return self.eigenvalues_at(float(v[0]))[None]
+        return np.linalg.eigvals(self.state_matrices(v))
+
+    def eigenvalues_at(self, speed: float) -> np.ndarray:
+        """Eigenvalues of A at one speed: LAPACK dgeev called directly, workspace size cached.
+
+        dgeev is handed A^T, a Fortran-ordered view of the C-ordered A (same
+        eigenvalues), so nothing is copied.
+        """
+        a = self.state_matrix(speed)
+        if self._lwork is None:
+            self._lwork = int(lapack.dgeev_lwork(a.shape[0], compute_vl=0, compute_vr=0)[0])
+        wr, wi, _, _, info = lapack.dgeev(a.T, compute_vl=0, compute_vr=0, lwork=self._lwork, overwrite_a=1)
+        if info != 0:  # pragma: no cover - QR failed to converge
+            return np.linalg.eigvals(self.state_matrix(speed))
+        return wr + 1j * wi
+
+    @property
+    def spurious(self) -> int:
+        """Number of spurious (constraint) eigenvalues: 2 rank L for the projector, 0 for the null space."""
+        return 2 * self.rank if self.method == "projector" else 0
 
     def coordinates_of(self, vectors: np.ndarray) -> np.ndarray:
         """Position part of eigenvectors of A, in all n coordinates (gamma)."""

@@ -325,9 +325,12 @@ def _apply_override(raw: dict, path: str, value: Any, origin: str) -> None:
         if path in params:
             params[path] = value
             return
-        raise ModelError(
-            f"{path!r} is neither a parameter nor a key path{_suggest(path, list(params) + list(_TOP_KEYS))}",
-            origin, path)
+        hint = _suggest(path, list(params)) if params else ""
+        for top in _LISTS:  # a key of the entries, e.g. "conicity" -> "wheelsets.*.conicity"
+            if any(isinstance(e, dict) and path in e for e in raw.get(top, [])):
+                hint = f"; did you mean {top}.*.{path}?"
+                break
+        raise ModelError(f"{path!r} is neither a parameter nor a key path{hint}", origin, path)
     segs = path.split(".")
     if segs[0] not in _TOP_KEYS or segs[0] == "variants":
         raise ModelError(f"unknown top-level key {segs[0]!r}{_suggest(segs[0], _TOP_KEYS[:-1])}",

@@ -51,8 +51,10 @@ def parse_quantity(text: str) -> tuple[float, tuple[tuple[str, int], ...]]:
     ureg = _registry()
     try:
         q = ureg.Quantity(text)
-    except (pint.errors.PintError, SyntaxError, TypeError, ValueError, AttributeError, KeyError) as exc:
+    except pint.errors.PintError as exc:
         raise ValueError(str(exc)) from None
+    except Exception:  # pint's parser raises assorted errors on text that is no quantity
+        raise ValueError("not a number with units") from None
     q = q.to_base_units()
     mag = q.magnitude
     if not isinstance(mag, (int, float)):
@@ -87,6 +89,11 @@ def to_si(value, dimension: str, *, source: str | None = None, key: str | None =
     what = f"a {dimension.replace('_', ' ')} ({unit})"
     if isinstance(value, bool) or not isinstance(value, (int, float, str)):
         raise ModelError(f"expected {what}, got {value!r}", source, key)
+    if isinstance(value, str):
+        try:
+            value = float(value)  # a bare number is SI
+        except ValueError:
+            pass
     if isinstance(value, str):
         try:
             mag, dims = parse_quantity(value.strip())
