@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import ModelError
 from .model import GROUND, Model
 
 __all__ = ["SystemMatrices", "assemble", "point_jacobian"]
@@ -184,6 +185,11 @@ def assemble(model: Model) -> SystemMatrices:
             creep_stiffness[jpsi, jpsi] += w.gravitational_yaw
 
     constraints = np.array(rows) if rows else np.zeros((0, n))
+    for label, mat in (("M", mass), ("C", stiffness), ("B", damping), ("F", creep_damping),
+                       ("K", creep_stiffness), ("L", constraints)):
+        if not np.all(np.isfinite(mat)):
+            raise ModelError(f"the matrix {label} overflows: a value of the model is out of any physical range",
+                             model.source)
     return SystemMatrices(coordinates=coords, mass=mass, damping=damping, stiffness=stiffness,
                           creep_damping=creep_damping, creep_stiffness=creep_stiffness,
                           constraints=constraints, constraint_names=names)

@@ -138,6 +138,21 @@ def _ellipk_e(e2: float) -> tuple[float, float]:
     return float(ellipk(e2)), float(ellipe(e2))
 
 
+def _bisect(f, lo: float, hi: float) -> float:
+    """Root of a function decreasing from > 0 at ``lo`` to < 0 at ``hi``, by bisection to round-off.
+
+    (scipy.optimize would cost half a second of import time for one root.)"""
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        if f(mid) > 0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
 def hertz_contact(
     normal_load: float,
     wheel_radius: float,
@@ -178,8 +193,6 @@ def hertz_contact(
     -------
     HertzContact
     """
-    from scipy.optimize import brentq
-
     for name, v in (("normal_load", normal_load), ("wheel_radius", wheel_radius),
                     ("rail_crown_radius", rail_crown_radius), ("E", youngs_modulus)):
         if not (v > 0 and math.isfinite(v)):
@@ -202,7 +215,7 @@ def hertz_contact(
             k, e = _ellipk_e(e2)
             return (k - e) / (e / (1.0 - e2) - k) - ratio
 
-        e2 = brentq(f, 1e-14, 1.0 - 1e-14, xtol=1e-15, rtol=1e-14, maxiter=400)
+        e2 = _bisect(f, 0.0, 1.0)
         k, e = _ellipk_e(e2)
         major = (3.0 * normal_load * (k - e) / (2.0 * math.pi * e_star * e2 * small)) ** (1.0 / 3.0)
         minor = major * math.sqrt(1.0 - e2)

@@ -25,6 +25,7 @@ dropped with a :class:`~railstab.errors.RailstabWarning`.
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field
 
@@ -170,15 +171,15 @@ class Formulation:
 
     def state_matrix(self, speed: float) -> np.ndarray:
         """A at ``speed`` (m/s)."""
-        if not speed > 0:
-            raise RequestError(f"the speed must be positive, got {speed!r} m/s")
+        if not 0 < speed < math.inf or not math.isfinite(1.0 / speed):
+            raise RequestError(f"the speed must be a positive finite number of m/s, got {speed!r}")
         return self.constant + self.inverse_speed * (1.0 / speed)
 
     def state_matrices(self, speeds) -> np.ndarray:
         """A stacked over ``speeds`` (m/s), shape (len(speeds), states, states)."""
         v = np.asarray(speeds, dtype=float).reshape(-1)
-        if np.any(~(v > 0)):
-            raise RequestError("every speed must be positive")
+        if np.any(~(v > 0)) or not np.all(np.isfinite(1.0 / v)) or not np.all(np.isfinite(v)):
+            raise RequestError("every speed must be a positive finite number of m/s")
         return self.constant[None] + self.inverse_speed[None] * (1.0 / v)[:, None, None]
 
     def eigenvalues(self, speeds) -> np.ndarray:
@@ -268,6 +269,22 @@ def _check_mass(sm: SystemMatrices) -> None:
 
 
 def formulate(sm: SystemMatrices, method: str = "projector") -> Formulation:
+    """Build the state matrix of a system by the chosen method (see :func:`_formulate`).
+
+    Raises
+    ------
+    RequestError
+        For an unknown method, or matrices that cannot be factored (a mass matrix
+        that is not positive definite, constraints that make L M^-1 L^T singular).
+    """
+    try:
+        return _formulate(sm, method)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise RequestError(f"the equations of motion cannot be formulated ({exc}); "
+                           "check masses, inertias and constraints for extreme values") from None
+
+
+def _formulate(sm: SystemMatrices, method: str = "projector") -> Formulation:
     """Build the state matrix of a system by the chosen method.
 
     Parameters

@@ -322,7 +322,10 @@ def _order(eigenvalues: np.ndarray, kinds: list[str]) -> list[int]:
 def analyse(formulation: Formulation, model: Model, speed: float) -> ModalAnalysis:
     """Eigen-analysis of a formulated model at ``speed`` (m/s)."""
     a = formulation.state_matrix(speed)
-    w, v = np.linalg.eig(a)
+    try:
+        w, v = np.linalg.eig(a)
+    except np.linalg.LinAlgError as exc:  # pragma: no cover - QR did not converge
+        raise RequestError(f"the eigenvalue computation failed at {speed:g} m/s: {exc}") from None
     gamma = formulation.coordinates_of(v)
     res = formulation.constraint_residual(gamma)
     spurious = 2 * formulation.rank if formulation.method == "projector" else 0

@@ -11,7 +11,7 @@ import numpy as np
 
 from .formulation import Formulation
 from .model import Model
-from .modes import ModalAnalysis, Mode
+from .modes import NEUTRAL_TOL, ModalAnalysis, Mode
 
 __all__ = [
     "format_eigenvalue",
@@ -47,7 +47,13 @@ def _g(x: float, digits: int = 4) -> str:
 
 
 def format_eigenvalue(p: complex, pair: bool = False, digits: int = 4) -> str:
-    """``-2.33 ± 17.3i`` for a pair, ``1.24 + 11.9i`` for one member, ``-990`` for a real one."""
+    """``-2.33 ± 17.3i`` for a pair, ``1.24 + 11.9i`` for one member, ``-990`` for a real one.
+
+    A real part within the neutral band (|Re p| <= NEUTRAL_TOL |p|) is printed as 0,
+    as the paper prints its undamped pairs (``±857i``)."""
+    if p.imag != 0 and abs(p.real) <= NEUTRAL_TOL * abs(p):
+        p = complex(0.0, p.imag)
+        return f"±{_g(abs(p.imag), digits)}i" if pair else f"{'-' if p.imag < 0 else ''}{_g(abs(p.imag), digits)}i"
     if p.imag == 0:
         return _g(p.real, digits)
     if pair:
@@ -84,7 +90,9 @@ def _rows(result: ModalAnalysis, show_all: bool):
 
 
 def _damping(m: Mode) -> str:
-    return "" if not math.isfinite(m.damping_ratio) else f"{m.damping_ratio:.4f}"
+    if not math.isfinite(m.damping_ratio):
+        return ""
+    return "0" if abs(m.damping_ratio) <= NEUTRAL_TOL else f"{m.damping_ratio:.4f}"
 
 
 def _table(header, rows, align=None) -> str:
@@ -142,7 +150,7 @@ def shapes_table(result: ModalAnalysis, indices) -> str:
             if abs(g) < 5e-3:
                 row += ["", ""]
             else:
-                row += [f"{abs(g):.2f}", f"{np.angle(g):.2f}"]
+                row += [f"{abs(g):.2f}", f"{np.angle(g) + 0.0:.2f}".replace("-0.00", "0.00")]
         rows.append(row)
     lines = ["Mode shapes (largest component 1 at argument 0; blank below 0.005):"]
     for m in chosen:

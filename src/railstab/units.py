@@ -32,9 +32,12 @@ DIMENSIONS: dict[str, tuple[dict[str, int], str]] = {
 
 @lru_cache(maxsize=1)
 def _registry():
-    import pint  # deferred: costs a few tenths of a second
+    import pint  # deferred: costs about 0.1 s
 
-    return pint.UnitRegistry()
+    try:  # pint's own cache of its parsed definitions (user cache folder) saves about 0.3 s a run
+        return pint.UnitRegistry(cache_folder=":auto:")
+    except Exception:  # noqa: BLE001 - no writable cache folder: parse the definitions every time
+        return pint.UnitRegistry()
 
 
 @lru_cache(maxsize=4096)
