@@ -164,10 +164,27 @@ class Formulation:
         """Size of A."""
         return self.constant.shape[0]
 
+    #: For a deflated system (:func:`deflate`): number of position states kept, else None.
+    deflated_positions: int | None = None
+
     @property
     def positions(self) -> int:
-        """Number of position states (the second half of the state vector)."""
+        """Index where the position states start (= number of velocity states)."""
+        if self.deflated_positions is not None:
+            return self.states - self.deflated_positions
         return self.states // 2
+
+    def shapes_of(self, vectors: np.ndarray) -> np.ndarray:
+        """Mode shapes in all n coordinates, up to scale, from eigenvectors of A.
+
+        The position part for full systems; the velocity part (p gamma, the same
+        shape for p != 0) for deflated ones, whose position part is incomplete.
+        """
+        if self.deflated_positions is not None:
+            return self.basis @ vectors[..., :self.positions, :]
+        if self.method == "nullspace":
+            return self.basis @ vectors[..., self.positions:, :]
+        return vectors[..., self.positions:, :]
 
     def state_matrix(self, speed: float) -> np.ndarray:
         """A at ``speed`` (m/s)."""
@@ -221,6 +238,42 @@ class Formulation:
         num = np.linalg.norm(self.constraints @ gamma, axis=0)
         den = np.linalg.norm(self.constraints, 2) * np.linalg.norm(gamma, axis=0)
         return num / np.where(den > 0, den, 1.0)
+
+
+def deflate(form: Formulation) -> Formulation:
+    """The null-space system with its structural zero eigenvalues removed (fewer states, same
+    non-zero eigenvalues), for sweeps and critical speeds.
+
+    With G = -M_r^-1 K_r the position block of A and W = [W1, W0] an orthonormal basis
+    (SVD of G) in which W0 spans ker K_r, the position states along W0 feed nothing
+    back; dropping them leaves
+
+        A' = [[-M_r^-1 D_r, G W1], [W1^T, 0]]      (2k - dim ker K_r states)
+
+    whose eigenvalues are those of A minus dim ker K_r zeros.  Eigenvectors keep the
+    velocity part z' = p N^T gamma, so mode shapes are taken from it (``basis`` maps it to q).
+    """
+    if form.method != "nullspace":
+        raise ValueError("deflate() takes a null-space formulation")
+    k = form.positions
+    g = form.constant[:k, k:]
+    if k == 0:
+        return form
+    _, sv, vh = np.linalg.svd(g)
+    tol = ZERO_RANK_TOL * (sv[0] if sv.size and sv[0] > 0 else 1.0)
+    rank = int(np.sum(sv > tol))
+    w1 = vh[:rank].T
+    size = k + rank
+    a0 = np.zeros((size, size))
+    a1 = np.zeros((size, size))
+    a0[:k, :k] = form.constant[:k, :k]
+    a0[:k, k:] = g @ w1
+    a0[k:, :k] = w1.T
+    a1[:k, :k] = form.inverse_speed[:k, :k]
+    out = Formulation("nullspace", form.matrices, a0, a1, form.constraints, form.constraint_names,
+                      form.dropped_constraints, form.basis, form.physical_zeros - (k - rank))
+    out.deflated_positions = rank
+    return out
 
 
 def _constraints(sm: SystemMatrices):

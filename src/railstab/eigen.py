@@ -1,0 +1,51 @@
+"""Eigen-decompositions of A(V) with the pieces the analyses need.
+
+* :func:`eig_lr` — eigenvalues with right and left eigenvectors (one LAPACK dgeev),
+  for the analytic eigenvalue derivative
+  dp/dV = w^H A'(V) v / (w^H v),   A'(V) = -A1 / V^2   (A = A0 + A1 / V).
+* :func:`eigenvalue_derivatives` — that formula for every eigenvalue at once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import lapack
+
+__all__ = ["eig_lr", "complex_eigenvectors", "eigenvalue_derivatives"]
+
+
+def complex_eigenvectors(wi: np.ndarray, vr: np.ndarray) -> np.ndarray:
+    """Turn LAPACK's real storage of eigenvectors (a complex pair as two real columns) into complex columns."""
+    v = vr.astype(complex)
+    pos = np.flatnonzero(wi > 0)
+    if pos.size:
+        re, im = vr[:, pos], vr[:, pos + 1]
+        v[:, pos] = re + 1j * im
+        v[:, pos + 1] = re - 1j * im
+    return v
+
+
+def eig_lr(a: np.ndarray):
+    """Eigenvalues, right and left eigenvectors of a real matrix (one dgeev call).
+
+    Returns
+    -------
+    w : ndarray (k,) complex
+    vr : ndarray (k, k) complex
+        A vr[:, j] = w[j] vr[:, j].
+    vl : ndarray (k, k) complex
+        vl[:, j]^H A = w[j] vl[:, j]^H.
+    """
+    wr, wi, vl, vr, info = lapack.dgeev(a, compute_vl=1, compute_vr=1)
+    if info != 0:  # pragma: no cover - QR did not converge
+        raise np.linalg.LinAlgError(f"dgeev failed (info = {info})")
+    return wr + 1j * wi, complex_eigenvectors(wi, vr), complex_eigenvectors(wi, vl)
+
+
+def eigenvalue_derivatives(inverse_speed: np.ndarray, speed: float, w, vr, vl) -> np.ndarray:
+    """dp/dV of every eigenvalue of A(V) = A0 + A1 / V (simple eigenvalues), 1/s per m/s."""
+    da = -inverse_speed / (speed * speed)
+    num = np.einsum("ij,ij->j", vl.conj(), da @ vr)
+    den = np.einsum("ij,ij->j", vl.conj(), vr)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return num / den

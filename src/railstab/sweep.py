@@ -1,0 +1,311 @@
+"""Speed sweeps with every physical mode tracked from speed to speed.
+
+At each speed of the grid the state matrices A(V) = A0 + A1 / V are formed for
+the whole stack at once and decomposed by one NumPy call (LAPACK dgeev with
+right eigenvectors, per speed).  The physical eigenvalues (zero cluster removed
+by the count rule) of neighbouring speeds are paired by an assignment
+(scipy.optimize.linear_sum_assignment) on the cost
+
+    |p_i - q_j| / max(|p_i|, |q_j|)  +  (1 - MAC(gamma_i, gamma_j))
+
+with MAC(a, b) = |a^H b|^2 / (|a|^2 |b|^2) of the mode shapes, so a mode keeps its
+number and label through near-crossings of frequency.  Both members of a complex
+pair are tracked; the results keep the member with Im p >= 0.  A mode's label is
+that of its shape at the speed where it is least stable.  The null-space system is
+used with its structural zero eigenvalues deflated (:func:`railstab.formulation.deflate`).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .assembly import assemble
+from .errors import RequestError
+from .formulation import deflate, formulate
+from .labels import coordinate_scales, mode_label
+from .model import Model, load_model
+from .modes import normalise_shape
+
+__all__ = ["Sweep", "sweep", "track"]
+
+#: Speeds decomposed per NumPy call (a progress-bar step).
+CHUNK = 128
+
+
+def track(eigenvalues: np.ndarray, shapes: np.ndarray) -> np.ndarray:
+    """Permutations that follow each mode along a sweep.
+
+    Parameters
+    ----------
+    eigenvalues : ndarray (k, m) complex
+        Physical eigenvalues at k speeds, in any order at each speed.
+    shapes : ndarray (k, n, m) complex
+        Their mode shapes (columns).
+
+    Returns
+    -------
+    ndarray (k, m) int
+        ``order[s, j]`` is the index, at speed s, of the mode numbered j (the
+        numbering of the first speed).
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    k, m = eigenvalues.shape
+    order = np.empty((k, m), dtype=int)
+    order[0] = np.arange(m)
+    if k == 1 or m == 0:
+        return order
+    norms = np.linalg.norm(shapes, axis=1)                               # (k, m)
+    unit = shapes / np.where(norms > 0, norms, 1.0)[:, None, :]
+    mac = np.abs(np.matmul(unit[:-1].conj().transpose(0, 2, 1), unit[1:])) ** 2   # (k-1, m, m)
+    p, q = eigenvalues[:-1, :, None], eigenvalues[1:, None, :]
+    scale = np.maximum(np.abs(p), np.abs(q))
+    dist = np.abs(p - q) / np.where(scale > 0, scale, 1.0)
+    cost = dist + (1.0 - mac)
+    for s in range(k - 1):
+        prev = order[s]
+        c = cost[s][prev]          # rows: modes by number
+        _, cols = linear_sum_assignment(c)
+        order[s + 1] = cols
+    return order
+
+
+@dataclass
+class Sweep:
+    """Tracked physical eigenvalues over a speed grid.
+
+    Attributes
+    ----------
+    model : Model
+    method : str
+    speeds : ndarray (k,)
+        m/s.
+    eigenvalues : ndarray (k, modes) complex
+        Mode j at speed s (1/s); NaN where the tracked eigenvalue has Im p < 0
+        (the conjugate member of a pair that turned real and split).
+    labels : list of str
+        One per mode.
+    """
+
+    model: Model
+    method: str
+    speeds: np.ndarray
+    eigenvalues: np.ndarray
+    labels: list[str]
+    shapes: np.ndarray = field(repr=False, default=None)
+
+    @property
+    def frequency_hz(self) -> np.ndarray:
+        return np.abs(self.eigenvalues.imag) / (2 * math.pi)
+
+    @property
+    def damping_ratio(self) -> np.ndarray:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return -self.eigenvalues.real / np.abs(self.eigenvalues)
+
+    @property
+    def max_real(self) -> np.ndarray:
+        """Largest real part over the modes at each speed (1/s)."""
+        return np.nanmax(self.eigenvalues.real, axis=1)
+
+    def crossings(self) -> list[dict]:
+        """Where a mode's real part changes sign between grid points (linear interpolation)."""
+        out = []
+        re = self.eigenvalues.real
+        for j in range(re.shape[1]):
+            r = re[:, j]
+            for s in range(len(r) - 1):
+                a, b = r[s], r[s + 1]
+                if np.isfinite(a) and np.isfinite(b) and (a < 0) != (b < 0):
+                    t = a / (a - b)
+                    v = self.speeds[s] + t * (self.speeds[s + 1] - self.speeds[s])
+                    p = self.eigenvalues[s, j] + t * (self.eigenvalues[s + 1, j] - self.eigenvalues[s, j])
+                    out.append({"speed": float(v), "mode": j + 1, "eigenvalue": [0.0, float(p.imag)],
+                                "frequency_hz": abs(p.imag) / (2 * math.pi), "label": self.labels[j],
+                                "direction": "destabilising" if a < 0 else "stabilising"})
+        return sorted(out, key=lambda d: d["speed"])
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Plain arrays: speed (k,), re, im, frequency_hz, damping_ratio (k, modes)."""
+        return {"speed": self.speeds.copy(), "re": self.eigenvalues.real.copy(),
+                "im": self.eigenvalues.imag.copy(), "frequency_hz": self.frequency_hz,
+                "damping_ratio": self.damping_ratio}
+
+    def to_records(self) -> list[dict]:
+        """One record per speed and mode: speed, mode, re, im, frequency_hz, damping_ratio, label."""
+        rows = []
+        f, z = self.frequency_hz, self.damping_ratio
+        for s, v in enumerate(self.speeds):
+            for j, label in enumerate(self.labels):
+                p = self.eigenvalues[s, j]
+                if not np.isfinite(p):
+                    continue
+                rows.append({"speed": float(v), "mode": j + 1, "re": float(p.real), "im": float(p.imag),
+                             "frequency_hz": float(f[s, j]),
+                             "damping_ratio": float(z[s, j]) if np.isfinite(z[s, j]) else None, "label": label})
+        return rows
+
+    def to_csv(self) -> str:
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(["speed", "mode", "re", "im", "frequency_hz", "damping_ratio", "label"])
+        for r in self.to_records():
+            w.writerow([f"{r['speed']:.10g}", r["mode"], repr(r["re"]), repr(r["im"]), f"{r['frequency_hz']:.10g}",
+                        "" if r["damping_ratio"] is None else f"{r['damping_ratio']:.10g}", r["label"]])
+        return buf.getvalue()
+
+    def to_dict(self) -> dict:
+        return {"model": self.model.name, "variant": self.model.variant, "method": self.method,
+                "speeds": self.speeds.tolist(),
+                "modes": [{"mode": j + 1, "label": lab,
+                           "eigenvalues": [[float(p.real), float(p.imag)] if np.isfinite(p) else None
+                                           for p in self.eigenvalues[:, j]]}
+                          for j, lab in enumerate(self.labels)],
+                "crossings": self.crossings()}
+
+    # ------------------------------------------------------------------------- plots
+    def _colors(self):
+        import matplotlib.pyplot as plt
+
+        cmap = plt.get_cmap("tab20")
+        return [cmap(j % 20) for j in range(len(self.labels))]
+
+    def plot_real(self, ax=None):
+        """Re p of every mode against speed (km/h)."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(7, 4))
+        kmh = self.speeds * 3.6
+        for j, (lab, col) in enumerate(zip(self.labels, self._colors())):
+            ax.plot(kmh, self.eigenvalues[:, j].real, color=col, lw=1.2, label=f"{j + 1}: {lab}")
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.set_xlabel("speed (km/h)")
+        ax.set_ylabel("Re p (1/s)")
+        return ax
+
+    def plot(self, fig=None, modes=None, rmin=None):
+        """The root locus (Im against Re, coloured by speed, each mode labelled, critical points marked),
+        damping ratio against speed and frequency against speed.
+
+        Parameters
+        ----------
+        modes : list of int, optional
+            Mode numbers to draw (default: every mode whose real part exceeds ``rmin``
+            somewhere, default the 12 least damped).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        import matplotlib.pyplot as plt
+
+        if fig is None:
+            fig = plt.figure(figsize=(12, 8), constrained_layout=True)
+        gs = fig.add_gridspec(2, 2)
+        ax_rl = fig.add_subplot(gs[:, 0])
+        ax_z = fig.add_subplot(gs[0, 1])
+        ax_f = fig.add_subplot(gs[1, 1], sharex=ax_z)
+        if modes is None:
+            least = np.nanmin(self.damping_ratio, axis=0)
+            modes = [int(j) + 1 for j in np.argsort(least)[:12]]
+        kmh = self.speeds * 3.6
+        cols = self._colors()
+        sc = None
+        for j in (m - 1 for m in modes):
+            p = self.eigenvalues[:, j]
+            ax_rl.plot(p.real, p.imag, color=cols[j], lw=0.8, alpha=0.6)
+            sc = ax_rl.scatter(p.real, p.imag, c=kmh, cmap="viridis", s=6, zorder=3)
+            k = int(np.nanargmax(p.real))
+            ax_rl.annotate(str(j + 1), (p.real[k], p.imag[k]), textcoords="offset points", xytext=(4, 4),
+                           fontsize=8, color=cols[j])
+            ax_z.plot(kmh, self.damping_ratio[:, j], color=cols[j], lw=1.2, label=f"{j + 1}: {self.labels[j]}")
+            ax_f.plot(kmh, self.frequency_hz[:, j], color=cols[j], lw=1.2)
+        for c in self.crossings():
+            if c["mode"] in modes and c["direction"] == "destabilising":
+                ax_rl.plot([0.0], [c["eigenvalue"][1]], "*", color="C3", ms=14, zorder=5)
+                ax_z.axvline(c["speed"] * 3.6, color="C3", lw=0.8, ls="--")
+                ax_f.axvline(c["speed"] * 3.6, color="C3", lw=0.8, ls="--")
+        ax_rl.axvline(0.0, color="k", lw=0.8)
+        ax_rl.set_xlabel("Re p (1/s)")
+        ax_rl.set_ylabel("Im p (1/s)")
+        ax_rl.set_title("root locus")
+        if sc is not None:
+            fig.colorbar(sc, ax=ax_rl, label="speed (km/h)")
+        ax_z.axhline(0.0, color="k", lw=0.8)
+        ax_z.set_ylabel("damping ratio")
+        ax_z.legend(fontsize=7, loc="best")
+        ax_f.set_xlabel("speed (km/h)")
+        ax_f.set_ylabel("frequency (Hz)")
+        m = self.model
+        fig.suptitle(m.name + (f" [{m.variant}]" if m.variant else "") + f" — {self.method}")
+        return fig
+
+
+def sweep(model: Model | str, speeds, method: str = "nullspace", variant: str | None = None, overrides=(),
+          progress=None) -> Sweep:
+    """All physical eigenvalues over a speed grid, each mode tracked from speed to speed.
+
+    Parameters
+    ----------
+    model : Model or str
+    speeds : array_like
+        m/s, increasing.
+    method : {"nullspace", "projector"}
+    progress : callable, optional
+        Called as ``progress(done, total)`` after each chunk of speeds.
+
+    Returns
+    -------
+    Sweep
+    """
+    if not isinstance(model, Model):
+        model = load_model(model, variant=variant, overrides=overrides)
+    v = np.asarray(speeds, dtype=float).reshape(-1)
+    if v.size == 0:
+        raise RequestError("the sweep needs at least one speed")
+    if np.any(np.diff(v) <= 0):
+        raise RequestError("the speeds of a sweep must increase")
+    form = formulate(assemble(model), method)
+    if method == "nullspace":
+        form = deflate(form)
+    cluster = form.spurious + form.physical_zeros
+    n_phys = form.states - cluster
+    evs = np.empty((v.size, n_phys), dtype=complex)
+    shapes = np.empty((v.size, form.matrices.n, n_phys), dtype=complex)
+    for start in range(0, v.size, CHUNK):
+        sl = slice(start, min(start + CHUNK, v.size))
+        w, vec = np.linalg.eig(form.state_matrices(v[sl]))
+        order = np.argsort(np.abs(w), axis=-1, kind="stable")[:, cluster:]
+        evs[sl] = np.take_along_axis(w, order, axis=-1)
+        shapes[sl] = form.shapes_of(np.take_along_axis(vec, order[:, None, :], axis=-1))
+        if progress is not None:
+            progress(sl.stop, v.size)
+    order = track(evs, shapes)
+    evs = np.take_along_axis(evs, order, axis=-1)
+    shapes = np.take_along_axis(shapes, order[:, None, :], axis=-1)
+    # keep the tracks with Im >= 0 somewhere; mask their conjugate stretches
+    keep = [j for j in range(n_phys) if np.any(evs[:, j].imag >= 0)]
+    mirrored = []
+    for j in keep:
+        # a real-eigenvalue track and a conjugate track may both be kept; drop a track that is
+        # the exact mirror of another kept one
+        mirrored.append(j)
+    evs = evs[:, mirrored]
+    shapes = shapes[:, :, mirrored]
+    evs = np.where(evs.imag >= 0, evs, np.nan + 1j * np.nan)
+    # number modes by their frequency at the first speed, then by damping
+    first = evs[0]
+    rank = np.lexsort((np.nan_to_num(-first.real, nan=np.inf), np.nan_to_num(np.abs(first.imag), nan=np.inf)))
+    evs, shapes = evs[:, rank], shapes[:, :, rank]
+    scales = coordinate_scales(model)
+    labels = []
+    for j in range(evs.shape[1]):
+        s = int(np.nanargmax(evs[:, j].real))
+        labels.append(mode_label(model, normalise_shape(shapes[s, :, j]), scales))
+    return Sweep(model=model, method=method, speeds=v, eigenvalues=evs, labels=labels, shapes=shapes)

@@ -1,0 +1,155 @@
+"""Critical speed against independent results: Hurwitz, dense bisection, finite differences."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from railstab import assemble, formulate, load_model
+from railstab.critical import critical_speed
+from railstab.eigen import eig_lr, eigenvalue_derivatives
+from railstab.spectrum import spectrum
+
+from conftest import build
+
+
+def wheelset_on_springs(m, inertia, r, s, lam, f11, f22, ky, kpsi):
+    return {
+        "model": {"name": "2-dof wheelset"},
+        "wheelsets": [{"name": "ws", "mass": m, "yaw_inertia": inertia, "spin_inertia": 1.0,
+                       "dofs": ["y", "yaw"], "rolling_radius": r, "half_contact_distance": s,
+                       "conicity": lam, "creep": {"f11": f11, "f22": f22}}],
+        "connections": [{"name": "k", "between": ["ws", "ground"], "stiffness": {"y": ky, "yaw": kpsi}}],
+    }
+
+
+def hurwitz_critical_speed(m, inertia, r, s, lam, f11, f22, ky, kpsi, vmin, vmax):
+    """From the equations of motion of the wheelset, written out here:
+
+        m y'' + (2 f22 / V) y' + ky y - 2 f22 psi = 0
+        I psi'' + (2 f11 s^2 / V) psi' + kpsi psi + (2 f11 lam s / r) y = 0
+
+    characteristic polynomial a4 p^4 + a3 p^3 + a2 p^2 + a1 p + a0 with
+    a4 = m I, a3 = m b + I a, a2 = m kpsi + a b + I ky, a1 = a kpsi + b ky,
+    a0 = ky kpsi + 4 f11 f22 lam s / r  (a = 2 f22 / V, b = 2 f11 s^2 / V);
+    all coefficients are positive, so by Hurwitz it is stable iff
+    H = a3 a2 a1 - a4 a1^2 - a3^2 a0 > 0.
+    """
+    def h(v):
+        a, b = 2 * f22 / v, 2 * f11 * s * s / v
+        a4, a3 = m * inertia, m * b + inertia * a
+        a2, a1 = m * kpsi + a * b + inertia * ky, a * kpsi + b * ky
+        a0 = ky * kpsi + 4 * f11 * f22 * lam * s / r
+        return a3 * a2 * a1 - a4 * a1 * a1 - a3 * a3 * a0
+    grid = np.geomspace(vmin, vmax, 4000)
+    vals = np.array([h(v) for v in grid])
+    k = np.flatnonzero((vals[:-1] > 0) & (vals[1:] <= 0))[0]
+    return brentq(h, grid[k], grid[k + 1], xtol=1e-14, rtol=1e-14)
+
+
+PARAMS = [
+    # m, I, r, s, lambda, f11, f22, ky, kpsi
+    (1022.0, 678.0, 0.425, 0.75, 0.15, 1.3e7, 1.1e7, 3.6e6, 2.8e6),
+    (1813.0, 1120.0, 0.46, 0.75, 0.05, 9e6, 8e6, 7.8e6, 6e6),
+    (1400.0, 730.0, 0.4785, 0.79, 0.3, 1.5e7, 1.5e7, 2e6, 5e5),
+    (500.0, 200.0, 0.3, 0.7, 0.1, 4e6, 3e6, 1e6, 4e6),
+]
+
+
+@pytest.mark.parametrize("params", PARAMS)
+@pytest.mark.parametrize("method", ["nullspace", "projector"])
+def test_wheelset_critical_speed_against_hurwitz(params, method):
+    vmin, vmax = 1.0, 400.0
+    expected = hurwitz_critical_speed(*params, vmin, vmax)
+    res = critical_speed(build(wheelset_on_springs(*params)), vmin, vmax, tol=1e-8, method=method)
+    assert res.status == "ok"
+    assert res.critical_speed == pytest.approx(expected, rel=1e-7)
+    assert res.critical.kind == "hopf" and res.critical.direction == "destabilising"
+    assert abs(res.critical.eigenvalue.real) < 1e-9
+    assert res.critical.label == "wheelset sway and hunting"
+
+
+def test_default_tolerance_is_one_in_a_million_within_twelve_analyses():
+    params = PARAMS[0]
+    expected = hurwitz_critical_speed(*params, 1.0, 400.0)
+    res = critical_speed(build(wheelset_on_springs(*params)), 10.0, 300.0)
+    assert abs(res.critical_speed - expected) <= 1e-6 * expected
+    assert res.evaluations <= 12
+
+
+def dense_bisection(form, lo, hi, tol=1e-12):
+    """The stability boundary by bisection on max Re p over the physical eigenvalues."""
+    g = lambda v: spectrum(form, [v]).max_real[0]  # noqa: E731
+    assert g(lo) < 0 < g(hi)
+    while hi - lo > tol * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if g(mid) < 0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+@pytest.mark.parametrize("name, variant", [("cooperrider", None), ("rigid-bogie", None),
+                                           ("rigid-bogie", "rigid-axleboxes"), ("paper-18-100", "SAJ")])
+def test_newton_equals_dense_bisection(name, variant):
+    model = load_model(name, variant=variant)
+    res = critical_speed(model, 1.0, 120.0)
+    form = formulate(assemble(model), "projector")
+    c = res.critical_speed
+    expected = dense_bisection(form, c * 0.97, c * 1.03)
+    assert c == pytest.approx(expected, rel=1e-6)
+    assert res.evaluations <= 14
+
+
+def test_derivative_equals_finite_difference():
+    model = load_model("cooperrider")
+    form = formulate(assemble(model), "nullspace")
+    v, h = 40.0, 1e-4
+    w, vr, vl = eig_lr(form.state_matrix(v))
+    d = eigenvalue_derivatives(form.inverse_speed, v, w, vr, vl)
+    wp = np.linalg.eigvals(form.state_matrix(v + h))
+    wm = np.linalg.eigvals(form.state_matrix(v - h))
+    checked = 0
+    for p, dp in zip(w, d):
+        if abs(p) < 1e-3:
+            continue  # the zero cluster
+        fp = wp[np.argmin(abs(wp - p))]
+        fm = wm[np.argmin(abs(wm - p))]
+        fd = (fp - fm) / (2 * h)
+        assert dp == pytest.approx(fd, rel=1e-5, abs=1e-8 * abs(p))
+        checked += 1
+    assert checked >= 10
+
+
+def test_a_dip_between_scan_points_is_found():
+    # cooperrider: unstable from 63.1 to 85.7 m/s and again from 93 m/s; a range of 40-90 m/s is stable at
+    # both ends and at the scan point in between (60 m/s): only the Hermite dip test finds the window
+    res = critical_speed("cooperrider", 40.0, 90.0, all_crossings=True)
+    dirs = [(round(c.speed, 1), c.direction) for c in res.crossings]
+    assert dirs == [(63.1, "destabilising"), (85.7, "stabilising")]
+    assert res.critical_speed == pytest.approx(63.126, rel=1e-4)
+
+
+def test_stable_range_and_unstable_low_end():
+    res = critical_speed("cooperrider", 10.0, 50.0)
+    assert res.status == "stable-in-range" and res.critical_speed is None
+    assert "no critical speed" in res.summary()
+    res = critical_speed("cooperrider", 70.0, 80.0)
+    assert res.status == "unstable-at-low-end" and res.critical_speed is None
+    assert "already UNSTABLE" in res.summary()
+    assert res.unstable_at_low_end
+
+
+def test_zero_and_spurious_modes_never_make_a_crossing():
+    # the paper's SAJ+SCX has 20 spurious and 4 zero eigenvalues at every speed
+    res = critical_speed("paper-18-100", 1.0, 100.0, variant="SAJ+SCX", method="projector", all_crossings=True)
+    ref = critical_speed("paper-18-100", 1.0, 100.0, variant="SAJ+SCX", method="nullspace", all_crossings=True)
+    assert [round(c.speed, 5) for c in res.crossings] == [round(c.speed, 5) for c in ref.crossings]
+    assert all(c.frequency_hz > 0 for c in res.crossings)
+
+
+def test_bad_ranges_are_refused():
+    from railstab import RequestError
+
+    for lo, hi in [(0.0, 10.0), (10.0, 5.0), (-1.0, 3.0), (1.0, float("inf"))]:
+        with pytest.raises(RequestError):
+            critical_speed("wheelset", lo, hi)
