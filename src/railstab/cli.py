@@ -15,6 +15,7 @@ from . import __version__
 from .errors import ModelError, RailstabError, RailstabWarning, RequestError
 
 DEFAULT_MODEL = "paper-18-100"
+DEFAULT_RANGE = "1 m/s:100 m/s"
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE = 0, 1, 2
 
 
@@ -57,6 +58,30 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--all", action="store_true", help="list zero and spurious eigenvalues one by one")
     m.add_argument("--plot", metavar="FILE", help="plot the eigenvalues in the complex plane (png, svg, pdf)")
 
+    cs = sub.add_parser("critical-speed", help="the lowest speed in a range at which the motion loses stability",
+                        description="Critical speed: the lowest speed in --range at which a physical eigenvalue "
+                                    "reaches Re p = 0 (scan, then Newton with the analytic dp/dV).")
+    _common(cs)
+    cs.add_argument("--range", dest="speed_range", default=DEFAULT_RANGE, metavar="VMIN:VMAX",
+                    help=f"speed range, m/s or with units ('10 km/h:300 km/h'); default {DEFAULT_RANGE}")
+    cs.add_argument("--tol", type=float, default=1e-6, help="relative tolerance on the speed (default 1e-6)")
+    cs.add_argument("--all", action="store_true", help="list every crossing in the range (second modes, "
+                    "re-stabilisation)")
+    cs.add_argument("--method", choices=("nullspace", "projector"), default="nullspace",
+                    help="formulation (default nullspace: fewer states, same physical eigenvalues)")
+    cs.add_argument("--plot", metavar="FILE", help="plot Re p against speed with the crossings (png, svg, pdf)")
+
+    sw = sub.add_parser("sweep", help="all physical eigenvalues over a speed grid, modes tracked",
+                        description="Speed sweep: every physical mode tracked from speed to speed "
+                                    "(eigenvalue distance and MAC).")
+    _common(sw, ("table", "json", "csv"))
+    sw.add_argument("--range", dest="speed_range", default=DEFAULT_RANGE, metavar="VMIN:VMAX",
+                    help=f"speed range, m/s or with units; default {DEFAULT_RANGE}")
+    sw.add_argument("--steps", type=int, default=100, help="number of speeds (default 100)")
+    sw.add_argument("--method", choices=("nullspace", "projector"), default="nullspace")
+    sw.add_argument("--plot", metavar="FILE", help="root locus, damping and frequency against speed "
+                    "(png, svg, pdf)")
+
     c = sub.add_parser("check", help="validate a model and summarise it (coordinates, constraints, rank)",
                        description="Validate a model file and summarise it.")
     _common(c)
@@ -88,6 +113,99 @@ def _speed(text: str | None) -> float | None:
     return v
 
 
+def _range(text: str) -> tuple[float, float]:
+    from .units import to_si
+
+    parts = text.split(":")
+    if len(parts) != 2:
+        raise RequestError(f"--range: expected VMIN:VMAX, e.g. '10 km/h:300 km/h', got {text!r}")
+    out = []
+    for part in parts:
+        try:
+            out.append(to_si(part.strip(), "speed"))
+        except ModelError as exc:
+            raise RequestError(f"--range: {exc.message}") from None
+    lo, hi = out
+    if not 0 < lo < hi:
+        raise RequestError(f"--range: expected 0 < VMIN < VMAX, got {text!r}")
+    return lo, hi
+
+
+def _check_plot_path(path: str | None) -> None:
+    if path is None:
+        return
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in (".png", ".svg", ".pdf"):
+        raise RequestError(f"--plot: expected a .png, .svg or .pdf file, got {path!r}")
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise RequestError("--plot needs matplotlib: pip install matplotlib") from None
+
+
+def _save(fig, path: str) -> None:
+    import matplotlib.pyplot as plt
+
+    try:
+        fig.savefig(path, bbox_inches="tight", dpi=130)
+    except OSError as exc:
+        raise RequestError(f"--plot: cannot write {path!r}: {exc}") from None
+    finally:
+        plt.close(fig)
+    print(f"wrote {path}", file=sys.stderr)
+
+
+def _agg():
+    import matplotlib
+
+    matplotlib.use("Agg")
+
+
+def _cmd_critical(args) -> int:
+    from .critical import critical_speed
+    from .output import critical_table, to_json
+
+    _check_plot_path(args.plot)
+    lo, hi = _range(args.speed_range)
+    model = _load(args)
+    res = critical_speed(model, lo, hi, tol=args.tol, method=args.method, all_crossings=args.all)
+    print(to_json(res.to_dict()) if args.format == "json" else critical_table(res))
+    if args.plot:
+        _agg()
+        ax = res.plot()
+        _save(ax.figure, args.plot)
+    return EXIT_OK
+
+
+def _cmd_sweep(args) -> int:
+    import numpy as np
+
+    from .output import sweep_table, to_json
+    from .progress import ProgressBar
+    from .sweep import sweep
+
+    _check_plot_path(args.plot)
+    lo, hi = _range(args.speed_range)
+    if not 2 <= args.steps <= 10_000_000:
+        raise RequestError(f"--steps: expected 2 or more speeds, got {args.steps}")
+    model = _load(args)
+    bar = ProgressBar("sweep")
+    try:
+        res = sweep(model, np.linspace(lo, hi, args.steps), method=args.method, progress=bar)
+    finally:
+        bar.close()
+    if args.format == "json":
+        print(to_json(res.to_dict()))
+    elif args.format == "csv":
+        sys.stdout.write(res.to_csv())
+    else:
+        print(sweep_table(res))
+    if args.plot:
+        _agg()
+        _save(res.plot(), args.plot)
+    return EXIT_OK
+
+
 def _indices(text: str, result) -> list[int]:
     if text == "least":
         worst = result.least_stable
@@ -110,41 +228,28 @@ def _cmd_modes(args) -> int:
     from .modes import modes
     from .output import modes_csv, modes_table, shapes_table, to_json
 
+    _check_plot_path(args.plot)
     model = _load(args)
     result = modes(model, speed=_speed(args.speed), method=args.method)
+    shapes = _indices(args.shapes, result) if args.shapes else None
     if args.format == "json":
         print(to_json(result.to_dict()))
     elif args.format == "csv":
         sys.stdout.write(modes_csv(result))
     else:
         print(modes_table(result, show_all=args.all))
-        if args.shapes:
+        if shapes:
             print()
-            print(shapes_table(result, _indices(args.shapes, result)))
+            print(shapes_table(result, shapes))
     if args.plot:
         _plot(result, args.plot)
     return EXIT_OK
 
 
 def _plot(result, path: str) -> None:
-    ext = os.path.splitext(path)[1].lower()
-    if ext not in (".png", ".svg", ".pdf"):
-        raise RequestError(f"--plot: expected a .png, .svg or .pdf file, got {path!r}")
-    try:
-        import matplotlib
-    except ImportError:
-        raise RequestError("--plot needs matplotlib: pip install 'railstab[plot]'") from None
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    _agg()
     ax = result.plot()
-    try:
-        ax.figure.savefig(path, bbox_inches="tight")
-    except OSError as exc:
-        raise RequestError(f"--plot: cannot write {path!r}: {exc}") from None
-    finally:
-        plt.close(ax.figure)
-    print(f"wrote {path}", file=sys.stderr)
+    _save(ax.figure, path)
 
 
 def _cmd_check(args) -> int:
@@ -192,7 +297,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command is None:
             return _cmd_none(parser)
-        return {"modes": _cmd_modes, "check": _cmd_check, "models": _cmd_models}[args.command](args)
+        return {"modes": _cmd_modes, "check": _cmd_check, "models": _cmd_models,
+                "critical-speed": _cmd_critical, "sweep": _cmd_sweep}[args.command](args)
     except RailstabError as exc:
         return _fail(str(exc))
     except BrokenPipeError:  # e.g. piped into head

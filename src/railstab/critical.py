@@ -176,10 +176,10 @@ class CriticalSpeed:
 
         s = sweep(self.model, np.linspace(*self.speed_range, steps), method=self.method)
         ax = s.plot_real(ax=ax)
-        for x in self.crossings:
+        for i, x in enumerate(self.crossings):
             ax.plot([x.speed * 3.6], [0.0], "o", color="C3", ms=8, zorder=5)
             ax.annotate(f"{x.speed * 3.6:.1f} km/h", (x.speed * 3.6, 0.0), textcoords="offset points",
-                        xytext=(5, 8))
+                        xytext=(5, 8 + 14 * (i % 2)), fontsize=8)
         return ax
 
 

@@ -240,3 +240,68 @@ def check_table(report: dict) -> str:
 def models_table(models: dict[str, dict]) -> str:
     rows = [(name, info["title"], ", ".join(info["variants"]) or "-") for name, info in models.items()]
     return _table(("model", "title", "variants"), rows)
+
+
+def critical_table(res) -> str:
+    """Human-readable report of a critical-speed search."""
+    m = res.model
+    lo, hi = res.speed_range
+    lines = [m.name + (f", variant {m.variant}" if m.variant else ""),
+             f"range {lo:.4g}-{hi:.4g} m/s ({lo * 3.6:.4g}-{hi * 3.6:.4g} km/h), method {res.method}, "
+             f"tol {res.tol:g}", ""]
+    if res.status == "unstable-at-low-end":
+        lines.append(f"ALREADY UNSTABLE at {lo:.4g} m/s ({lo * 3.6:.4g} km/h), the low end of the range:")
+        for p, label in res.unstable_at_low_end:
+            lines.append(f"  p = {format_eigenvalue(p)} 1/s, {abs(p.imag) / (2 * math.pi):.4g} Hz, {label}")
+    elif res.critical is None:
+        lines.append("stable over the whole range: no critical speed")
+    else:
+        c = res.critical
+        lines.append(f"critical speed: {c.speed:.7g} m/s = {c.speed * 3.6:.7g} km/h")
+        lines.append(f"  mode: {c.label}")
+        lines.append(f"  {'Hopf (a complex pair)' if c.kind == 'hopf' else 'divergence (a real eigenvalue)'}"
+                     f" at {c.frequency_hz:.4g} Hz, p = {format_eigenvalue(c.eigenvalue)} 1/s, "
+                     f"d(Re p)/dV = {c.derivative.real:.4g} 1/s per m/s")
+    if len(res.crossings) > 1 or (res.crossings and res.critical is None):
+        lines.append("")
+        rows = [(f"{x.speed:.7g}", f"{x.speed * 3.6:.7g}", x.direction, x.kind, f"{x.frequency_hz:.4g}", x.label)
+                for x in res.crossings]
+        lines.append(_table(("m/s", "km/h", "crossing", "kind", "Hz", "mode"), rows,
+                            [">", ">", "<", "<", ">", "<"]))
+    lines.append("")
+    lines.append(f"{res.evaluations} eigen-analyses")
+    return "\n".join(lines)
+
+
+def sweep_table(res) -> str:
+    """One row per tracked mode: eigenvalue at both ends, least damping and where; then the crossings."""
+    m = res.model
+    v = res.speeds
+    lines = [m.name + (f", variant {m.variant}" if m.variant else ""),
+             f"{len(v)} speeds {v[0]:.4g}-{v[-1]:.4g} m/s ({v[0] * 3.6:.4g}-{v[-1] * 3.6:.4g} km/h), "
+             f"method {res.method}, {len(res.labels)} tracked modes", ""]
+    z = res.damping_ratio
+    rows = []
+    for j, label in enumerate(res.labels):
+        col = z[:, j]
+        if np.all(~np.isfinite(col)):
+            continue
+        k = int(np.nanargmin(col))
+        first = res.eigenvalues[0, j]
+        last = res.eigenvalues[-1, j]
+        rows.append((j + 1, format_eigenvalue(first) if np.isfinite(first) else "",
+                     format_eigenvalue(last) if np.isfinite(last) else "", f"{col[k]:.4f}",
+                     f"{v[k] * 3.6:.4g}", label))
+    lines.append(_table(("mode", f"p at {v[0] * 3.6:.4g} km/h", f"p at {v[-1] * 3.6:.4g} km/h", "min damping",
+                         "at km/h", "label"), rows, ["<", ">", ">", ">", ">", "<"]))
+    cross = res.crossings()
+    lines.append("")
+    if cross:
+        lines.append("Re p = 0 crossings (linear interpolation on the grid; 'railstab critical-speed' "
+                     "locates them exactly):")
+        for c in cross:
+            lines.append(f"  {c['speed']:.5g} m/s ({c['speed'] * 3.6:.5g} km/h): mode {c['mode']} "
+                         f"{c['direction']}, {c['frequency_hz']:.3g} Hz, {c['label']}")
+    else:
+        lines.append("no mode crosses Re p = 0 on the grid")
+    return "\n".join(lines)

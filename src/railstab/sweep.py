@@ -175,29 +175,42 @@ class Sweep:
         cmap = plt.get_cmap("tab20")
         return [cmap(j % 20) for j in range(len(self.labels))]
 
-    def plot_real(self, ax=None):
-        """Re p of every mode against speed (km/h)."""
+    def light_modes(self, limit: float = 0.5, count: int = 10) -> list[int]:
+        """Numbers of the modes whose damping ratio drops below ``limit`` somewhere (at most
+        ``count``, least damped first); the 6 least damped if there are none."""
+        with np.errstate(all="ignore"):
+            least = np.nanmin(np.where(np.isfinite(self.damping_ratio), self.damping_ratio, np.inf), axis=0)
+        order = np.argsort(least, kind="stable")
+        light = [int(j) + 1 for j in order if least[j] < limit][:count]
+        return light or [int(j) + 1 for j in order[:6]]
+
+    def plot_real(self, ax=None, modes=None):
+        """Re p against speed (km/h) of the lightly damped modes (:meth:`light_modes`)."""
         import matplotlib.pyplot as plt
 
         if ax is None:
-            _, ax = plt.subplots(figsize=(7, 4))
+            _, ax = plt.subplots(figsize=(7, 4.5))
         kmh = self.speeds * 3.6
-        for j, (lab, col) in enumerate(zip(self.labels, self._colors())):
-            ax.plot(kmh, self.eigenvalues[:, j].real, color=col, lw=1.2, label=f"{j + 1}: {lab}")
+        cols = self._colors()
+        for j in (m - 1 for m in (modes or self.light_modes())):
+            ax.plot(kmh, self.eigenvalues[:, j].real, color=cols[j], lw=1.4, label=f"{j + 1}: {self.labels[j]}")
         ax.axhline(0.0, color="k", lw=0.8)
         ax.set_xlabel("speed (km/h)")
         ax.set_ylabel("Re p (1/s)")
+        ax.legend(fontsize=7)
+        m = self.model
+        ax.set_title(m.name + (f" [{m.variant}]" if m.variant else ""), fontsize=10)
         return ax
 
-    def plot(self, fig=None, modes=None, rmin=None):
+    def plot(self, fig=None, modes=None):
         """The root locus (Im against Re, coloured by speed, each mode labelled, critical points marked),
         damping ratio against speed and frequency against speed.
 
         Parameters
         ----------
         modes : list of int, optional
-            Mode numbers to draw (default: every mode whose real part exceeds ``rmin``
-            somewhere, default the 12 least damped).
+            Mode numbers to draw (default: the modes whose damping ratio drops below
+            0.5 somewhere, at most 10, least damped first; else the 6 least damped).
 
         Returns
         -------
@@ -211,16 +224,18 @@ class Sweep:
         ax_rl = fig.add_subplot(gs[:, 0])
         ax_z = fig.add_subplot(gs[0, 1])
         ax_f = fig.add_subplot(gs[1, 1], sharex=ax_z)
+        from matplotlib.colors import Normalize
+
         if modes is None:
-            least = np.nanmin(self.damping_ratio, axis=0)
-            modes = [int(j) + 1 for j in np.argsort(least)[:12]]
+            modes = self.light_modes()
         kmh = self.speeds * 3.6
+        norm = Normalize(vmin=kmh.min(), vmax=kmh.max())
         cols = self._colors()
         sc = None
         for j in (m - 1 for m in modes):
             p = self.eigenvalues[:, j]
             ax_rl.plot(p.real, p.imag, color=cols[j], lw=0.8, alpha=0.6)
-            sc = ax_rl.scatter(p.real, p.imag, c=kmh, cmap="viridis", s=6, zorder=3)
+            sc = ax_rl.scatter(p.real, p.imag, c=kmh, cmap="viridis", norm=norm, s=6, zorder=3)
             k = int(np.nanargmax(p.real))
             ax_rl.annotate(str(j + 1), (p.real[k], p.imag[k]), textcoords="offset points", xytext=(4, 4),
                            fontsize=8, color=cols[j])
