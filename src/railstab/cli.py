@@ -33,7 +33,9 @@ def _fail(message: str) -> int:
 def _common(p: argparse.ArgumentParser, formats=("table", "json")) -> None:
     p.add_argument("model", nargs="?", default=None, metavar="MODEL",
                    help=f"model file or bundled model name (default: {DEFAULT_MODEL}, variant SAJ)")
-    p.add_argument("--variant", help="variant of the model file (A+B applies A then B)")
+    p.add_argument("--variant", help="variant of the model file; A+B applies A then B when no variant is "
+                   "named so; 'none' for the file as written (the default is the file's default_variant, "
+                   "SAJ for paper-18-100)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
                    help="override a parameter or key path, e.g. --set conicity=0.2 "
                         "--set 'connections.axlebox-*.stiffness.x=2e8' (repeatable)")
@@ -83,8 +85,11 @@ def _parser() -> argparse.ArgumentParser:
                     "(png, svg, pdf)")
 
     c = sub.add_parser("check", help="validate a model and summarise it (coordinates, constraints, rank)",
-                       description="Validate a model file and summarise it.")
-    _common(c)
+                       description="Validate a model file (and every variant in it) and summarise it.")
+    _common(c, ("table", "json", "csv"))
+    c.add_argument("--speed", help="speed to report (m/s or with units); the check itself needs none")
+    c.add_argument("--method", choices=("projector", "nullspace"), default="projector",
+                   help="formulation to build for the check (default projector)")
 
     ms = sub.add_parser("models", help="list the bundled models", description="List the bundled models.")
     ms.add_argument("--format", choices=("table", "json"), default="table")
@@ -257,9 +262,35 @@ def _cmd_check(args) -> int:
     from .formulation import formulate
     from .output import check_report, check_table, to_json
 
+    from .model import load_model, parse_override
+
+    speed = _speed(args.speed)
     model = _load(args)
-    report = check_report(model, formulate(assemble(model), "projector"))
-    print(to_json(report) if args.format == "json" else check_table(report))
+    report = check_report(model, formulate(assemble(model), args.method))
+    if speed is not None:
+        report["speed"] = speed
+    # every variant of the file must load too
+    overrides = [parse_override(s) for s in args.overrides]
+    problems = {}
+    for name in model.variants:
+        if name == model.variant:
+            continue
+        try:
+            v = load_model(args.model or DEFAULT_MODEL, variant=name, overrides=overrides)
+            formulate(assemble(v), args.method)
+        except RailstabError as exc:
+            problems[name] = str(exc)
+    report["variant_errors"] = problems
+    if args.format == "json":
+        print(to_json(report))
+    elif args.format == "csv":
+        sys.stdout.write(check_csv(report))
+    else:
+        print(check_table(report))
+    if problems:
+        for name, msg in problems.items():
+            print(f"railstab: error: variant {name}: {msg}", file=sys.stderr)
+        return EXIT_USAGE
     return EXIT_OK
 
 

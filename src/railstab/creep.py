@@ -199,6 +199,9 @@ def hertz_contact(
             raise ValueError(f"{name} must be a positive finite number, got {v!r}")
     if not (0.0 <= poisson < 0.5 + 1e-12):
         raise ValueError(f"poisson must be within 0 to 0.5, got {poisson!r}")
+    if wheel_transverse_radius == 0 or math.isnan(wheel_transverse_radius):
+        raise ValueError("wheel_transverse_radius must be non-zero (inf for a conical tread, negative for a "
+                         "concave profile)")
     curv_x = 0.5 / wheel_radius
     curv_y = 0.5 * (1.0 / rail_crown_radius + (0.0 if math.isinf(wheel_transverse_radius)
                                                else 1.0 / wheel_transverse_radius))

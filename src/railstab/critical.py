@@ -323,6 +323,18 @@ def _locate(ev: _Evaluator, a: _Sample, ia: int, b: _Sample, ib: int, tol: float
     raise RequestError("the crossing could not be located (no convergence)")  # pragma: no cover
 
 
+def _speed_arg(v, name):
+    if isinstance(v, str):
+        from .errors import ModelError
+        from .units import to_si
+
+        try:
+            return to_si(v, "speed")
+        except ModelError as exc:
+            raise RequestError(f"{name}: {exc.message}") from None
+    return v
+
+
 def _scan_speeds(vmin: float, vmax: float) -> np.ndarray:
     n = max(3, int(math.ceil(math.log(vmax / vmin) / math.log(SCAN_RATIO))) + 1)
     return np.geomspace(vmin, vmax, n)
@@ -337,8 +349,8 @@ def critical_speed(model: Model | str, vmin: float, vmax: float, tol: float = 1e
     ----------
     model : Model or str
         A validated model or a model file / bundled model name.
-    vmin, vmax : float
-        The speed range, m/s (0 < vmin < vmax).
+    vmin, vmax : float or str
+        The speed range, m/s or strings with units ("10 km/h"), 0 < vmin < vmax.
     tol : float
         Relative tolerance on the critical speed.
     method : {"nullspace", "projector"}
@@ -360,6 +372,7 @@ def critical_speed(model: Model | str, vmin: float, vmax: float, tol: float = 1e
     """
     if not isinstance(model, Model):
         model = load_model(model, variant=variant, overrides=overrides)
+    vmin, vmax = (_speed_arg(v, name) for v, name in ((vmin, "vmin"), (vmax, "vmax")))
     for name, v in (("vmin", vmin), ("vmax", vmax)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise RequestError(f"the speed range needs positive finite speeds; {name} = {v!r}")

@@ -49,13 +49,22 @@ __all__ = [
 
 #: Relative tolerance of the rank decision on L: a row (scaled to unit length) is
 #: dependent when its distance from the span of the rows kept before it is below this.
-RANK_TOL = 1e-9
+RANK_TOL = 1e-7
 
-#: Relative tolerance of the rank decisions of :func:`zero_multiplicity`, against the
-#: largest singular value of the balanced state matrix.
-ZERO_RANK_TOL = 1e-10
+#: Condition number of L M^-1 L^T above which the projector's result is doubtful (a warning
+#: recommends the null-space method).
+CONDITION_WARN = 1e8
+
+#: Relative tolerance of the rank decisions that count zero eigenvalues
+#: (:func:`zero_structure`): about 1000 times n eps.  Singular values within a factor
+#: :data:`ZERO_DOUBT` above it make the count doubtful, which is reported.
+ZERO_RANK_TOL = 1e-12
+ZERO_DOUBT = 1e3
 
 METHODS = ("projector", "nullspace")
+
+#: Accepted speeds, m/s (creep terms scale with 1/V).
+MIN_SPEED, MAX_SPEED = 1e-6, 1e5
 
 
 def independent_constraints(constraints: np.ndarray, names: list[str], tol: float = RANK_TOL):
@@ -74,10 +83,11 @@ def independent_constraints(constraints: np.ndarray, names: list[str], tol: floa
     basis: list[np.ndarray] = []
     kept, kept_names, dropped = [], [], []
     for row, name in zip(constraints, names):
-        norm = np.linalg.norm(row)
-        if norm == 0.0:
+        big = np.abs(row).max() if row.size else 0.0
+        if big == 0.0:
             dropped.append(name)
             continue
+        norm = big * np.linalg.norm(row / big)   # no overflow for huge coefficients
         u = row / norm
         for b in basis:
             u = u - (b @ u) * b
@@ -95,14 +105,13 @@ def independent_constraints(constraints: np.ndarray, names: list[str], tol: floa
 
 
 def zero_multiplicity(a: np.ndarray, tol: float = ZERO_RANK_TOL) -> int:
-    """Algebraic multiplicity of the eigenvalue 0 of ``a``, from the dimensions of ker a^j.
+    """Algebraic multiplicity of the eigenvalue 0 of a matrix, from the dimensions of ker a^j.
 
     The matrix is balanced (a diagonal similarity, which keeps its Jordan
-    structure), then ker a^j is grown by the staircase
-    ker a^j = {x : a x in ker a^(j-1)} with SVD rank decisions relative to the
-    largest singular value (``tol``).  This is what the null space knows: the
-    number of physical zero eigenvalues, without looking at the cluster of
-    perturbed eigenvalues around zero.
+    structure), then ker a^j is grown by the staircase ker a^j = {x : a x in ker a^(j-1)}
+    with SVD rank decisions relative to the largest singular value (``tol``).
+    A general-purpose check; the formulations count zeros from the second-order
+    matrices instead (:func:`zero_structure`), which is better scaled.
     """
     ab, _ = sla.matrix_balance(a, permute=False)
     size = ab.shape[0]
@@ -117,6 +126,58 @@ def zero_multiplicity(a: np.ndarray, tol: float = ZERO_RANK_TOL) -> int:
         if null.shape[1] <= z.shape[1] or null.shape[1] == size:
             return max(null.shape[1], z.shape[1])
         z = null
+
+
+def zero_structure(mass, damping, creep, stiffness, tol: float = ZERO_RANK_TOL,
+                   speeds=(1.0, 100.0)) -> tuple[int, np.ndarray, bool]:
+    """Number of zero eigenvalues of M p^2 + (B + F1/V) p + K, and an orthonormal basis of ker K.
+
+    With the mass-scaled matrices K~ = L^-1 K L^-T, D~ = L^-1 D L^-T (M = L L^T):
+    d = dim ker K~ (SVD, singular values <= ``tol`` times the largest), and with U0, W0
+    the right and left null bases, T = W0^H D~ U0.  Writing the pencil in bases that
+    split ker K off shows det P(p) = p^d det(K11) det(T + O(p)); a singular T adds one
+    more zero per dimension of ker T (a Jordan chain of length 2: a free rigid-body
+    motion without damping, as the paper's longitudinal motion with phi = -x/r).  So
+
+        zeros = d + dim ker T,
+
+    with the rank of T decided relative to ||D~|| and taken as the largest over
+    ``speeds`` (its generic rank; T depends on V through F1/V).  Chains longer than
+    two (a singular second-level block) are not counted; they do not occur in
+    mechanical systems with a positive definite mass matrix.  The count uses only
+    stiffness-scale and damping-scale rank decisions, so a small physical eigenvalue
+    (a weak negative stiffness, say) is not mistaken for a zero.
+    """
+    k = mass.shape[0]
+    if k == 0:
+        return 0, np.zeros((0, 0)), False
+    lm = np.linalg.cholesky(mass)
+
+    def scaled(x):
+        return sla.solve_triangular(lm, sla.solve_triangular(lm, x, lower=True).T, lower=True).T
+
+    kt = scaled(stiffness)
+    u, sv, vh = np.linalg.svd(kt)
+    smax = sv[0] if sv.size else 0.0
+    null = sv <= tol * smax if smax > 0 else np.ones(k, dtype=bool)
+    doubt = bool(np.any((sv > tol * smax) & (sv <= ZERO_DOUBT * tol * smax)))
+    d = int(null.sum())
+    if d == 0:
+        return 0, np.zeros((k, 0)), doubt
+    u0 = vh[null].conj().T        # right null vectors of K~
+    w0 = u[:, null]               # left null vectors of K~
+    rank_t = 0
+    for v in speeds:
+        dt = scaled(damping + creep / v)
+        t = w0.conj().T @ dt @ u0
+        scale = np.linalg.norm(dt, 2)
+        if scale > 0:
+            st = np.linalg.svd(t, compute_uv=False)
+            rank_t = max(rank_t, int(np.sum(st > tol * scale)))
+            doubt |= bool(np.any((st > tol * scale) & (st <= ZERO_DOUBT * tol * scale)))
+    # ker K in the unscaled coordinates: K (L^-T u0) = 0, orthonormalised
+    ker_k, _ = np.linalg.qr(sla.solve_triangular(lm.T, u0, lower=False))
+    return d + (d - rank_t), ker_k, doubt
 
 
 @dataclass
@@ -166,6 +227,10 @@ class Formulation:
 
     #: For a deflated system (:func:`deflate`): number of position states kept, else None.
     deflated_positions: int | None = None
+    #: Orthonormal basis of ker K_r in the reduced coordinates (see :func:`zero_structure`).
+    stiffness_null: np.ndarray | None = field(default=None, repr=False)
+    #: True when a rank decision of the zero count was close to its tolerance.
+    zero_count_doubtful: bool = False
 
     @property
     def positions(self) -> int:
@@ -188,15 +253,15 @@ class Formulation:
 
     def state_matrix(self, speed: float) -> np.ndarray:
         """A at ``speed`` (m/s)."""
-        if not 0 < speed < math.inf or not math.isfinite(1.0 / speed):
-            raise RequestError(f"the speed must be a positive finite number of m/s, got {speed!r}")
+        if not MIN_SPEED <= speed <= MAX_SPEED:
+            raise RequestError(f"the speed must be between {MIN_SPEED:g} and {MAX_SPEED:g} m/s, got {speed!r}")
         return self.constant + self.inverse_speed * (1.0 / speed)
 
     def state_matrices(self, speeds) -> np.ndarray:
         """A stacked over ``speeds`` (m/s), shape (len(speeds), states, states)."""
         v = np.asarray(speeds, dtype=float).reshape(-1)
-        if np.any(~(v > 0)) or not np.all(np.isfinite(1.0 / v)) or not np.all(np.isfinite(v)):
-            raise RequestError("every speed must be a positive finite number of m/s")
+        if not np.all((v >= MIN_SPEED) & (v <= MAX_SPEED)):
+            raise RequestError(f"every speed must be between {MIN_SPEED:g} and {MAX_SPEED:g} m/s")
         return self.constant[None] + self.inverse_speed[None] * (1.0 / v)[:, None, None]
 
     def eigenvalues(self, speeds) -> np.ndarray:
@@ -257,12 +322,12 @@ def deflate(form: Formulation) -> Formulation:
         raise ValueError("deflate() takes a null-space formulation")
     k = form.positions
     g = form.constant[:k, k:]
-    if k == 0:
+    if k == 0 or form.stiffness_null is None or form.stiffness_null.shape[1] == 0:
         return form
-    _, sv, vh = np.linalg.svd(g)
-    tol = ZERO_RANK_TOL * (sv[0] if sv.size and sv[0] > 0 else 1.0)
-    rank = int(np.sum(sv > tol))
-    w1 = vh[:rank].T
+    # W1: orthonormal complement of ker K_r
+    q, _ = np.linalg.qr(np.hstack([form.stiffness_null, np.eye(k)]))
+    w1 = q[:, form.stiffness_null.shape[1]:k]
+    rank = w1.shape[1]
     size = k + rank
     a0 = np.zeros((size, size))
     a1 = np.zeros((size, size))
@@ -273,6 +338,7 @@ def deflate(form: Formulation) -> Formulation:
     out = Formulation("nullspace", form.matrices, a0, a1, form.constraints, form.constraint_names,
                       form.dropped_constraints, form.basis, form.physical_zeros - (k - rank))
     out.deflated_positions = rank
+    out.zero_count_doubtful = form.zero_count_doubtful
     return out
 
 
@@ -306,6 +372,12 @@ def _second_order(mass, damping, creep, stiffness):
     a0[:k, k:] = -sol[:, 2 * k:]
     a0[k:, :k] = np.eye(k)
     return a0, a1
+
+
+def _check_finite(*mats) -> None:
+    if not all(np.all(np.isfinite(m)) for m in mats):
+        raise RequestError("the state matrix overflows: masses, stiffnesses or dimensions of the model are "
+                           "out of any physical range")
 
 
 def _reduced(sm: SystemMatrices, basis: np.ndarray):
@@ -356,15 +428,26 @@ def _formulate(sm: SystemMatrices, method: str = "projector") -> Formulation:
     n = sm.n
     basis = _null_basis(lmat, n)
     r0, r1 = _reduced(sm, basis)
-    zeros = zero_multiplicity(r0 + r1)  # at V = 1 m/s; the zero structure does not depend on V > 0
+    nt = basis.T
+    zeros, ker_k, doubt = zero_structure(nt @ sm.mass @ basis, nt @ sm.damping @ basis, nt @ sm.creep_damping @ basis,
+                                  nt @ sm.total_stiffness() @ basis)
     if method == "nullspace":
-        return Formulation("nullspace", sm, r0, r1, lmat, names, dropped, basis, zeros, r0, r1)
+        _check_finite(r0, r1)
+        out = Formulation("nullspace", sm, r0, r1, lmat, names, dropped, basis, zeros, r0, r1)
+        out.stiffness_null, out.zero_count_doubtful = ker_k, doubt
+        return out
     cho = sla.cho_factor(sm.mass)
     rhs = np.hstack([sm.damping, sm.creep_damping, sm.total_stiffness()])
     sol = sla.cho_solve(cho, rhs)                      # M^-1 [B, F1, C + K]
     if lmat.shape[0]:
         x = sla.cho_solve(cho, lmat.T)                 # X = M^-1 L^T
-        s_cho = sla.cho_factor(lmat @ x)               # S = L M^-1 L^T
+        s_mat = lmat @ x                               # S = L M^-1 L^T
+        cond = np.linalg.cond(s_mat)
+        if not cond < CONDITION_WARN:
+            warnings.warn(f"nearly dependent constraints: cond(L M^-1 L^T) = {cond:.2g}; the projector's "
+                          "spurious eigenvalues may leak into the physical ones, use --method nullspace",
+                          RailstabWarning, stacklevel=3)
+        s_cho = sla.cho_factor(s_mat)
         sol = sol - x @ sla.cho_solve(s_cho, lmat @ sol)   # Q M^-1 [...] = (I - X S^-1 L) M^-1 [...]
     a0 = np.zeros((2 * n, 2 * n))
     a1 = np.zeros((2 * n, 2 * n))
@@ -372,4 +455,7 @@ def _formulate(sm: SystemMatrices, method: str = "projector") -> Formulation:
     a1[:n, :n] = -sol[:, n:2 * n]
     a0[:n, n:] = -sol[:, 2 * n:]
     a0[n:, :n] = np.eye(n)
-    return Formulation("projector", sm, a0, a1, lmat, names, dropped, np.eye(n), zeros, r0, r1)
+    _check_finite(a0, a1)
+    out = Formulation("projector", sm, a0, a1, lmat, names, dropped, np.eye(n), zeros, r0, r1)
+    out.stiffness_null, out.zero_count_doubtful = ker_k, doubt
+    return out

@@ -24,7 +24,9 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 from .creep import hertz_contact, kalker_coefficients, shear_modulus
-from .errors import ModelError
+import warnings
+
+from .errors import ModelError, RailstabWarning
 from .units import to_si
 
 __all__ = [
@@ -239,10 +241,12 @@ class Model:
 
 # --------------------------------------------------------------------------- helpers
 def _suggest(name: str, choices: Iterable[str]) -> str:
-    choices = list(choices)
-    close = difflib.get_close_matches(str(name), choices, n=1, cutoff=0.5)
+    choices = list(dict.fromkeys(choices))
+    close = difflib.get_close_matches(str(name), choices, n=3, cutoff=0.5)
     if close:
-        return f"; did you mean {close[0]!r}?"
+        best = difflib.SequenceMatcher(None, str(name), close[0]).ratio()
+        ties = [c for c in close if difflib.SequenceMatcher(None, str(name), c).ratio() >= best - 1e-9]
+        return "; did you mean " + " or ".join(repr(c) for c in ties) + "?"
     if choices and len(choices) <= 12:
         return "; expected one of " + ", ".join(repr(c) for c in choices)
     return ""
@@ -318,13 +322,17 @@ def parse_override(text: str) -> tuple[str, Any]:
     return name, parsed
 
 
-def _apply_override(raw: dict, path: str, value: Any, origin: str) -> None:
-    """Assign ``value`` at key path ``path`` in the raw model dict (in place)."""
+def _apply_override(raw: dict, path: str, value: Any, origin: str) -> list[str]:
+    """Assign ``value`` at key path ``path`` in the raw model dict (in place).
+
+    Returns the concrete keys assigned, in the form error messages use
+    (``connections[primary-1L].stiffness.x``, ``parameters.ky``).
+    """
     params = raw.setdefault("parameters", {})
     if "." not in path:
         if path in params:
             params[path] = value
-            return
+            return [f"parameters.{path}"]
         hint = _suggest(path, list(params)) if params else ""
         for top in _LISTS:  # a key of the entries, e.g. "conicity" -> "wheelsets.*.conicity"
             if any(isinstance(e, dict) and path in e for e in raw.get(top, [])):
@@ -335,11 +343,16 @@ def _apply_override(raw: dict, path: str, value: Any, origin: str) -> None:
     if segs[0] not in _TOP_KEYS or segs[0] == "variants":
         raise ModelError(f"unknown top-level key {segs[0]!r}{_suggest(segs[0], _TOP_KEYS[:-1])}",
                          origin, path)
-    nodes = [raw]
+    if segs[0] == "parameters" and len(segs) == 2 and segs[1] not in params:
+        raise ModelError(f"no parameter {segs[1]!r}{_suggest(segs[1], params)}", origin, path)
+    if segs[:2] == ["model", "default_variant"]:
+        raise ModelError("the default variant cannot be overridden; choose one with --variant", origin, path)
+    nodes = [(raw, "")]
+    done: list[str] = []
     for i, seg in enumerate(segs):
         last = i == len(segs) - 1
         new_nodes = []
-        for node in nodes:
+        for node, where in nodes:
             if isinstance(node, list):
                 names = [str(e.get("name", "")) for e in node if isinstance(e, dict)]
                 hits = [e for e in node if isinstance(e, dict) and fnmatch.fnmatchcase(str(e.get("name", "")), seg)]
@@ -348,22 +361,25 @@ def _apply_override(raw: dict, path: str, value: Any, origin: str) -> None:
                                      origin, path)
                 if last:
                     raise ModelError("a key path must end at a key, not at a named entry", origin, path)
-                new_nodes.extend(hits)
+                new_nodes.extend((e, f"{where}[{e.get('name')}]") for e in hits)
             elif isinstance(node, dict):
+                here = f"{where}.{seg}" if where else seg
                 if last:
                     node[seg] = copy.deepcopy(value)
+                    done.append(here)
                     continue
                 if seg not in node:
                     if segs[0] in _LISTS and i == 0:
                         raise ModelError(f"the model has no {seg!r}", origin, path)
                     node[seg] = {}
-                new_nodes.append(node[seg])
+                new_nodes.append((node[seg], here))
             else:
                 raise ModelError(f"{'.'.join(segs[:i])!r} is a value, not a table", origin, path)
         nodes = new_nodes
+    return done
 
 
-def _apply_variant(raw: dict, variant: str, source: str) -> None:
+def _apply_variant(raw: dict, variant: str, source: str) -> list[tuple[str, str]]:
     variants = raw.get("variants", {})
     if not isinstance(variants, dict):
         raise ModelError("expected a table of variants", source, "variants")
@@ -373,6 +389,7 @@ def _apply_variant(raw: dict, variant: str, source: str) -> None:
         parts = variant.split("+")  # composed variants: SAJ+SCX = SAJ then SCX
     else:
         raise ModelError(f"no variant {variant!r}{_suggest(variant, variants)}", source, "--variant")
+    origins = []
     for part in parts:
         spec = variants[part]
         where = f"variants.{part}"
@@ -383,7 +400,9 @@ def _apply_variant(raw: dict, variant: str, source: str) -> None:
         if not isinstance(sets, dict):
             raise ModelError("expected a table of key paths", source, f"{where}.set")
         for path, value in sets.items():
-            _apply_override(raw, path, value, f"{source}: {where}.set")
+            origin = f"{source}: {where}.set"
+            origins += [(key, f"{origin}: {path}") for key in _apply_override(raw, path, value, origin)]
+    return origins
 
 
 # --------------------------------------------------------------------------- validation
@@ -712,10 +731,25 @@ def model_from_dict(raw: Mapping, source: str = "<model>", variant: str | None =
         if dv is not None and not isinstance(dv, str):
             raise ModelError("expected the name of a variant", source, "model.default_variant")
         variant = dv
-    if variant:
-        _apply_variant(data, variant, source)
+    origins: list[tuple[str, str]] = []   # (key assigned, who assigned it), for error messages
+    if variant and variant.lower() != "none":
+        origins += _apply_variant(data, variant, source)
+    elif variant:
+        variant = None
     for path, value in overrides:
-        _apply_override(data, path, value, "--set")
+        origins += [(key, f"--set {path}") for key in _apply_override(data, path, value, "--set")]
+    try:
+        return _validate(data, original, source, variant, origins)
+    except ModelError as exc:
+        if exc.key and exc.source == source:
+            for key, origin in reversed(origins):
+                if exc.key == key or exc.key.startswith((key + ".", key + "[")):
+                    raise ModelError(exc.message, f"{origin} (in {source})", exc.key) from None
+        raise
+
+
+def _validate(data: dict, original: dict, source: str, variant: str | None, origins) -> Model:
+    """Validation proper of a raw model with its variant and overrides applied."""
 
     meta = data.get("model", {})
     _check_keys(meta, _MODEL_KEYS, source, "model")
@@ -754,6 +788,12 @@ def model_from_dict(raw: Mapping, source: str = "<model>", variant: str | None =
     coords = [f"{b.name}.{d}" for b in bodies for d in b.dofs]
     constraints = [_constraint(e, res, coords, source, f"constraints[{e.get('name', i)}]")
                    for i, e in enumerate(data.get("constraints", []))]
+    linked = {b for c in connections for b in c.between}
+    linked |= {t.split(".")[0] for c in constraints for t in c.terms}
+    for b in bodies:
+        if b.dofs and b.name not in linked and not b.is_wheelset:
+            warnings.warn(f"{source}: body {b.name!r} is connected to nothing: its motion is free "
+                          "(zero eigenvalues)", RailstabWarning, stacklevel=3)
     speed = None
     if meta.get("speed") is not None:
         speed = res(meta["speed"], "speed", "model.speed")

@@ -63,6 +63,8 @@ RESIDUAL_TOL = 1e-5
 CLUSTER_GAP = 1e-2
 #: |Re p| <= NEUTRAL_TOL |p| counts as neutral (neither stable nor unstable).
 NEUTRAL_TOL = 1e-9
+#: Larger eigenvalues (1/s) mean values out of any physical range (refused, not reported).
+MAX_EIGENVALUE = 1e10
 
 
 @dataclass
@@ -235,19 +237,32 @@ class ModalAnalysis:
 
     @property
     def verdict(self) -> str:
-        """``"stable"``, ``"unstable"`` or ``"marginal"`` (a neutral mode, none unstable)."""
-        worst = self.least_stable
-        if worst is None:
+        """``"unstable"`` when a physical eigenvalue has Re p > NEUTRAL_TOL |p|, else ``"marginal"``
+        when one is neutral (|Re p| <= NEUTRAL_TOL |p|), else ``"stable"``."""
+        phys = np.array([m.eigenvalue for m in self.physical])
+        if phys.size == 0:
             return "stable"
-        p = worst.eigenvalue
-        if abs(p.real) <= NEUTRAL_TOL * abs(p):
+        band = NEUTRAL_TOL * np.abs(phys)
+        if np.any(phys.real > band):
+            return "unstable"
+        if np.any(phys.real >= -band):
             return "marginal"
-        return "unstable" if p.real > 0 else "stable"
+        return "stable"
+
+    @property
+    def least_damped(self) -> Mode | None:
+        """The oscillatory physical mode with the smallest damping ratio."""
+        osc = [m for m in self.physical if m.eigenvalue.imag > 0]
+        return min(osc, key=lambda m: m.damping_ratio) if osc else None
 
     @property
     def stable(self) -> bool:
         """True when every physical eigenvalue has a negative real part."""
         return self.verdict == "stable"
+
+    def shape(self, j: int) -> dict[str, complex]:
+        """Mode shape of mode ``j`` (1-based) as {coordinate: complex amplitude}."""
+        return dict(zip(self.coordinates, self.modes[j - 1].shape))
 
     def counts(self) -> dict[str, int]:
         out = {"physical": 0, "zero": 0, "spurious": 0}
@@ -264,8 +279,9 @@ class ModalAnalysis:
         if worst is None:
             return head + " (no physical modes)"
         p = worst.eigenvalue
-        return (head + f"; least stable mode p = {p.real:.4g} {'+-'[p.imag < 0]} {abs(p.imag):.4g}i 1/s, "
-                f"{worst.frequency_hz:.3g} Hz, {worst.label}")
+        hz = f"{worst.frequency_hz:.4g} Hz" if p.imag else "aperiodic"
+        return (head + f"; least stable mode j = {worst.index}: p = {p.real:.4g} {'+-'[p.imag < 0]} "
+                f"{abs(p.imag):.4g}i 1/s, {hz}, {worst.label}")
 
     def to_dict(self) -> dict:
         """The JSON document of CONTRACT.md (``railstab modes --format json``)."""
@@ -304,12 +320,22 @@ class ModalAnalysis:
             ev = np.array([m.eigenvalue for m in self.modes if m.kind == kind])
             if ev.size:
                 mk, col = style[kind]
-                ax.plot(ev.real, ev.imag, mk, color=col, label=kind, linestyle="none")
+                ax.plot(ev.real, ev.imag, mk, color=col, label=f"{kind} ({ev.size})", linestyle="none")
+        bad = [m for m in self.physical if m.eigenvalue.real > 0]
+        for m in bad:
+            ax.plot([m.eigenvalue.real], [m.eigenvalue.imag], "o", ms=11, mfc="none", mec="C3", mew=2)
+            if m.eigenvalue.imag >= 0:
+                ax.annotate(f"{m.index}: {m.label}", (m.eigenvalue.real, m.eigenvalue.imag), fontsize=8,
+                            textcoords="offset points", xytext=(6, 6), color="C3")
+        if self.physical and min(m.eigenvalue.real for m in self.physical) < -200.0:
+            ax.set_xscale("symlog", linthresh=10.0)   # fast real modes would squash the interesting ones
         ax.axvline(0.0, color="k", lw=0.8)
         ax.set_xlabel("Re p (1/s)")
         ax.set_ylabel("Im p (1/s)")
-        ax.set_title(self.summary().split(";")[0])
-        ax.legend()
+        ax.set_title(self.summary().split(";")[0], fontsize=9)
+        omitted = [k for k in ("zero", "spurious") if k not in kinds and self.counts()[k]]
+        ax.legend(title=("not shown: " + ", ".join(f"{self.counts()[k]} {k}" for k in omitted)) if omitted
+                  else None, fontsize=8, title_fontsize=8)
         return ax
 
 
@@ -322,14 +348,26 @@ def _order(eigenvalues: np.ndarray, kinds: list[str]) -> list[int]:
 def analyse(formulation: Formulation, model: Model, speed: float) -> ModalAnalysis:
     """Eigen-analysis of a formulated model at ``speed`` (m/s)."""
     a = formulation.state_matrix(speed)
+    if not np.all(np.isfinite(a)):
+        raise RequestError(f"the state matrix overflows at {speed:g} m/s: values of the model are out of range")
     try:
         w, v = np.linalg.eig(a)
     except np.linalg.LinAlgError as exc:  # pragma: no cover - QR did not converge
         raise RequestError(f"the eigenvalue computation failed at {speed:g} m/s: {exc}") from None
+    if np.abs(w).max(initial=0.0) > MAX_EIGENVALUE:
+        raise RequestError(f"eigenvalues up to {np.abs(w).max():.3g} 1/s at {speed:g} m/s: masses, stiffnesses "
+                           f"or dimensions of the model are out of any physical range (a railway vehicle's "
+                           f"are below {MAX_EIGENVALUE:g} 1/s)")
     gamma = formulation.coordinates_of(v)
     res = formulation.constraint_residual(gamma)
     spurious = 2 * formulation.rank if formulation.method == "projector" else 0
     kinds, notes = classify(w, res, spurious, formulation.physical_zeros)
+    if formulation.states - spurious - formulation.physical_zeros == 0:
+        notes.append("the constraints leave no degree of freedom with motion: there is no physical mode")
+    if formulation.zero_count_doubtful:
+        notes.append("the count of zero eigenvalues is doubtful: the stiffness (or damping) matrix has a "
+                     "singular value close to the rank tolerance; a very small physical eigenvalue may be "
+                     "taken for zero (extreme stiffness ratios?)")
     for note in notes:
         warnings.warn(note, RailstabWarning, stacklevel=3)
     scales = coordinate_scales(model)
@@ -353,6 +391,31 @@ def analyse(formulation: Formulation, model: Model, speed: float) -> ModalAnalys
                          modes=out, notes=notes)
 
 
+def resolve_speed(speed, model: Model) -> float:
+    """A speed argument as m/s: a number (m/s), a string with units ("100 km/h"), or None for
+    the model's own speed (any speed, 1 m/s, for a model without wheelsets, where it does not enter)."""
+    from .units import to_si
+
+    if speed is None:
+        speed = model.speed
+    if speed is None:
+        if not model.wheelsets:
+            return 1.0
+        raise RequestError(f"{model.source}: model.speed: no speed: give one (--speed) or set model.speed "
+                           "in the file")
+    if isinstance(speed, str):
+        from .errors import ModelError
+
+        try:
+            speed = to_si(speed, "speed")
+        except ModelError as exc:
+            raise RequestError(f"speed: {exc.message}") from None
+    if isinstance(speed, bool) or not (isinstance(speed, (int, float, np.floating)) and math.isfinite(speed)
+                                       and speed > 0):
+        raise RequestError(f"the speed must be a positive number of m/s, got {speed!r}")
+    return float(speed)
+
+
 def modes(model: Model | str, speed: float | None = None, method: str = "projector",
           variant: str | None = None, overrides=()) -> ModalAnalysis:
     """Eigenvalues, mode shapes and the stability verdict of a model at one speed.
@@ -361,8 +424,8 @@ def modes(model: Model | str, speed: float | None = None, method: str = "project
     ----------
     model : Model or str
         A validated model, or a model file / bundled model name.
-    speed : float, optional
-        m/s; default the model's ``speed``.
+    speed : float or str, optional
+        m/s, or a string with units (``"100 km/h"``); default the model's ``speed``.
     method : {"projector", "nullspace"}
     variant : str, optional
         Applied when ``model`` is a file or name.
@@ -382,12 +445,7 @@ def modes(model: Model | str, speed: float | None = None, method: str = "project
     """
     if not isinstance(model, Model):
         model = load_model(model, variant=variant, overrides=overrides)
-    if speed is None:
-        speed = model.speed
-    if speed is None:
-        raise RequestError("no speed: give one (--speed) or set model.speed in the file")
-    if not (isinstance(speed, (int, float)) and math.isfinite(speed) and speed > 0):
-        raise RequestError(f"the speed must be a positive number of m/s, got {speed!r}")
+    speed = resolve_speed(speed, model)
     sm = assemble(model)
     f = formulate(sm, method)
     return analyse(f, model, float(speed))

@@ -83,10 +83,15 @@ def _rows(result: ModalAnalysis, show_all: bool):
                          f"{m.frequency_hz:.4g}", _damping(m), m.kind, m.label))
             i += 2
             continue
-        rows.append((f"{m.index}", format_eigenvalue(m.eigenvalue), f"{m.frequency_hz:.4g}", _damping(m),
-                     m.kind, m.label))
+        hz = f"{m.frequency_hz:.4g}" if m.eigenvalue.imag else "real"
+        rows.append((f"{m.index}", format_eigenvalue(m.eigenvalue), hz if m.kind == "physical" else "",
+                     _damping(m) if m.kind == "physical" else "", m.kind, m.label))
         i += 1
     return rows
+
+
+def _hz(m: Mode) -> str:
+    return f"{m.frequency_hz:.4g} Hz" if m.eigenvalue.imag else "aperiodic"
 
 
 def _damping(m: Mode) -> str:
@@ -129,8 +134,13 @@ def modes_table(result: ModalAnalysis, show_all: bool = False) -> str:
     worst = result.least_stable
     tail = ["", f"verdict: {result.verdict.upper()}"]
     if worst is not None:
-        tail[-1] += (f"; least stable mode j = {worst.index}: p = {format_eigenvalue(worst.eigenvalue)} 1/s, "
-                     f"{worst.frequency_hz:.3g} Hz ({worst.label}); margin {result.margin:.4g} 1/s")
+        tail.append(f"  least stable (largest Re p): j = {worst.index}, p = {format_eigenvalue(worst.eigenvalue)}"
+                    f" 1/s, {_hz(worst)}, damping {worst.damping_ratio:.4f} ({worst.label})")
+    light = result.least_damped
+    if light is not None and light is not worst:
+        tail.append(f"  least damped (smallest damping ratio): j = {light.index}, "
+                    f"p = {format_eigenvalue(light.eigenvalue)} 1/s, {_hz(light)}, damping "
+                    f"{light.damping_ratio:.4f} ({light.label})")
     for note in result.notes:
         tail.append(f"note: {note}")
     return "\n".join(head) + table + "\n" + "\n".join(tail)
@@ -141,7 +151,7 @@ def shapes_table(result: ModalAnalysis, indices) -> str:
     chosen = [result.modes[j - 1] for j in indices]
     header = ["coordinate"]
     for m in chosen:
-        header += [f"j={m.index} |γ|", "arg γ"]
+        header += [f"j={m.index} |γ|", "arg γ (rad)"]
     rows = []
     for k, coord in enumerate(result.coordinates):
         row = [coord]
@@ -150,9 +160,13 @@ def shapes_table(result: ModalAnalysis, indices) -> str:
             if abs(g) < 5e-3:
                 row += ["", ""]
             else:
-                row += [f"{abs(g):.2f}", f"{np.angle(g) + 0.0:.2f}".replace("-0.00", "0.00")]
+                arg = float(np.angle(g))
+                if arg <= -math.pi + 5e-3:
+                    arg = math.pi     # -pi and pi are the same phase: print pi
+                row += [f"{abs(g):.2f}", f"{arg + 0.0:.2f}".replace("-0.00", "0.00")]
         rows.append(row)
-    lines = ["Mode shapes (largest component 1 at argument 0; blank below 0.005):"]
+    lines = ["Mode shapes (largest component 1 at argument 0; blank below 0.005; arg in rad;",
+             "x, y in m and yaw, spin in rad, as in the paper's Table 3):"]
     for m in chosen:
         lines.append(f"  j={m.index}: p = {format_eigenvalue(m.eigenvalue)} 1/s, {m.kind}, {m.label}")
     return "\n".join(lines) + "\n\n" + _table(header, rows, align=["<"] + [">"] * (len(header) - 1))
@@ -211,8 +225,9 @@ def check_table(report: dict) -> str:
     lines.append(f"OK: the model is valid. {len(r['coordinates'])} coordinates, "
                  f"{r['constraints']['rows']} constraint rows, rank {r['constraints']['rank']}")
     lines.append("")
-    rows = [(i + 1, c, f"{r['inertia'][c]:.6g}") for i, c in enumerate(r["coordinates"])]
-    lines.append(_table(("q", "coordinate", "inertia (kg or kg m^2)"), rows, ["<", "<", ">"]))
+    rows = [(i + 1, c, f"{r['inertia'][c]:.6g}", "kg*m^2" if c.endswith((".yaw", ".spin")) else "kg")
+            for i, c in enumerate(r["coordinates"])]
+    lines.append(_table(("q", "coordinate", "inertia", "unit"), rows, ["<", "<", ">", "<"]))
     if r["wheelsets"]:
         lines.append("")
         rows = [(w["name"], f"{w['f11']:.4g}", f"{w['f22']:.4g}", f"{w['conicity']:.4g}", w["creep"])
@@ -220,11 +235,15 @@ def check_table(report: dict) -> str:
         lines.append(_table(("wheelset", "f11 (N)", "f22 (N)", "conicity", "creep from"), rows,
                             ["<", ">", ">", ">", "<"]))
     lines.append("")
+    def values(table, rigid):
+        return ", ".join(f"{k}={v:.4g}" for k, v in table.items() if k not in rigid) or "-"
+
     rows = [(c["name"], " - ".join(c["between"]), ", ".join(c["rigid"]) or "-",
-             ", ".join(f"{k}={v:.4g}" for k, v in c["stiffness"].items()) or "-",
-             ", ".join(f"{k}={v:.4g}" for k, v in c["damping"].items()) or "-") for c in r["connections"]]
+             values(c["stiffness"], c["rigid"]), values(c["damping"], c["rigid"])) for c in r["connections"]]
     if rows:
-        lines.append(_table(("connection", "between", "rigid", "stiffness", "damping"), rows))
+        lines.append(_table(("connection", "between", "rigid (rows of L)", "stiffness (N/m; yaw N*m/rad)",
+                             "damping (N*s/m; yaw N*m*s/rad)"), rows))
+        lines.append("(a rigid direction is a constraint: the stiffness and damping given for it are not used)")
     cons = r["constraints"]
     lines.append("")
     lines.append(f"constraint rows: {', '.join(cons['names']) or 'none'}")
@@ -234,7 +253,19 @@ def check_table(report: dict) -> str:
                  f"physical zero eigenvalues: {r['physical_zero_eigenvalues']}")
     if r["variants"]:
         lines.append("variants: " + "; ".join(f"{k} ({v})" if v else k for k, v in r["variants"].items()))
+    for name, msg in r.get("variant_errors", {}).items():
+        lines.append(f"variant {name} is NOT valid: {msg}")
     return "\n".join(lines)
+
+
+def check_csv(report: dict) -> str:
+    """The coordinates of a checked model: index, name, inertia."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["q", "coordinate", "inertia"])
+    for i, c in enumerate(report["coordinates"], start=1):
+        w.writerow([i, c, f"{report['inertia'][c]:.10g}"])
+    return buf.getvalue()
 
 
 def models_table(models: dict[str, dict]) -> str:

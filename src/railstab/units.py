@@ -63,7 +63,18 @@ def parse_quantity(text: str) -> tuple[float, tuple[tuple[str, int], ...]]:
     if not isinstance(mag, (int, float)):
         raise ValueError("not a single number")
     dims = tuple(sorted((str(k), int(v)) for k, v in q.dimensionality.items()))
-    return float(mag), dims
+    try:
+        return float(mag), dims
+    except OverflowError:
+        raise ValueError("a number too large") from None
+
+
+def _dimension_name(dims: dict) -> str:
+    for name, (d, unit) in DIMENSIONS.items():
+        if d == dims:
+            return "a number (dimensionless)" if name == "dimensionless" else f"a {name.replace('_', ' ')} ({unit})"
+    parts = [f"{k.strip('[]')}^{v}" if v != 1 else k.strip("[]") for k, v in sorted(dims.items())]
+    return "of dimension " + " ".join(parts)
 
 
 def to_si(value, dimension: str, *, source: str | None = None, key: str | None = None) -> float:
@@ -89,7 +100,7 @@ def to_si(value, dimension: str, *, source: str | None = None, key: str | None =
         If the value is not a finite number of the expected dimension.
     """
     expected, unit = DIMENSIONS[dimension]
-    what = f"a {dimension.replace('_', ' ')} ({unit})"
+    what = "a number (dimensionless)" if dimension == "dimensionless" else f"a {dimension.replace('_', ' ')} ({unit})"
     if isinstance(value, bool) or not isinstance(value, (int, float, str)):
         raise ModelError(f"expected {what}, got {value!r}", source, key)
     if isinstance(value, str):
@@ -103,9 +114,13 @@ def to_si(value, dimension: str, *, source: str | None = None, key: str | None =
         except ValueError as exc:
             raise ModelError(f"expected {what}, got {value!r} ({exc})", source, key) from None
         if dict(dims) != expected:
-            raise ModelError(f"expected {what}, got {value!r} of another dimension", source, key)
+            raise ModelError(f"expected {what}, got {value!r}, {_dimension_name(dict(dims))}", source, key)
         value = mag
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:
+        raise ModelError(f"expected a finite {dimension.replace('_', ' ')}, got a number too large", source,
+                         key) from None
     if not math.isfinite(value):
         raise ModelError(f"expected a finite {dimension.replace('_', ' ')}, got {value!r}", source, key)
     return value
