@@ -153,3 +153,24 @@ def test_bad_ranges_are_refused():
     for lo, hi in [(0.0, 10.0), (10.0, 5.0), (-1.0, 3.0), (1.0, float("inf"))]:
         with pytest.raises(RequestError):
             critical_speed("wheelset", lo, hi)
+
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from railstab.critical import CriticalSpeedSolver
+
+_SOLVERS = {}
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.sampled_from([("cooperrider", 63.1262358), ("rigid-bogie", 79.1562140), ("wheelset", 90.5079278)]),
+       st.floats(0.01, 0.95), st.floats(1.05, 6.0))
+def test_first_crossing_is_found_whatever_the_range(case, lo_frac, hi_frac):
+    # cooperrider re-stabilises at 85.7 m/s and loses stability again at 93 m/s: a coarse scan that
+    # straddles the first window must not report the second crossing
+    name, expected = case
+    solver = _SOLVERS.setdefault(name, CriticalSpeedSolver(name))
+    res = solver.solve(lo_frac * expected, hi_frac * expected)
+    assert res.critical_speed == pytest.approx(expected, rel=2e-6)
+    assert res.evaluations <= 20

@@ -12,9 +12,11 @@ Algorithm (every step counts its eigen-analyses):
 3. **Dips**: on every interval the real part of every tracked mode is
    interpolated by a cubic Hermite polynomial (values and derivatives at both
    ends).  Where the interpolant rises above the neutral band although both ends
-   are stable, the interval is split at the interpolant's maximum and looked at
-   again (at most :data:`MAX_SPLITS` times), so a mode that crosses Re = 0 and
-   comes back between two scan points is not missed.
+   are stable, or turns round inside the interval and comes within
+   :data:`DIP_MARGIN` of its smaller end value of zero, the interval is split at
+   the interpolant's maximum and looked at again (at most :data:`MAX_SPLITS`
+   times), so a mode that crosses Re = 0 and comes back between two scan points
+   is not missed.
 4. **Crossings**: a sign change of Re p of a tracked mode brackets a crossing,
    located by Newton's method on Re p(V) with the analytic derivative, started
    from the root of the Hermite interpolant and kept inside the bracket (a step
@@ -35,19 +37,24 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .assembly import assemble
-from .eigen import eig_lr, eigenvalue_derivatives
+from .eigen import eig_lr, eigenvalue_derivatives, pick_eigenvectors
 from .errors import RequestError
 from .formulation import Formulation, deflate, formulate
-from .labels import mode_label
+from .labels import coordinate_scales, mode_label
 from .model import Model, load_model
 from .modes import NEUTRAL_TOL, normalise_shape
 
-__all__ = ["Crossing", "CriticalSpeed", "critical_speed", "SCAN_RATIO", "MAX_SPLITS"]
+__all__ = ["Crossing", "CriticalSpeed", "CriticalSpeedSolver", "critical_speed", "SCAN_RATIO", "MAX_SPLITS"]
 
 #: Largest ratio of neighbouring speeds of the coarse scan.
 SCAN_RATIO = 2.0
 #: Most splits of scan intervals to look for dips.
 MAX_SPLITS = 24
+#: A mode's interpolated real part that turns round inside an interval and comes within this
+#: fraction of its smaller end value of zero makes the interval split.
+DIP_MARGIN = 0.5
+#: Intervals narrower than this fraction of the speed are not split.
+MIN_SPLIT = 1e-3
 #: Most root-finding iterations per crossing.
 MAX_ITER = 60
 
@@ -190,6 +197,8 @@ class _Evaluator:
         self.model = model
         self.cluster = form.spurious + form.physical_zeros
         self.count = 0
+        self.minus_a1 = -form.inverse_speed   # A'(V) = -A1 / V^2
+        self.scales = None
 
     def full(self, speed: float):
         """All eigenvalues, right and left vectors at ``speed`` (one dgeev)."""
@@ -198,15 +207,26 @@ class _Evaluator:
         return w, vr, vl
 
     def sample(self, speed: float) -> _Sample:
-        w, vr, vl = self.full(speed)
+        self.count += 1
+        w, wi, vr_raw, vl_raw = eig_lr(self.form.state_matrix(speed), raw=True)
         order = np.argsort(np.abs(w), kind="stable")[self.cluster:]
-        keep = order[w[order].imag >= 0]
-        d = eigenvalue_derivatives(self.form.inverse_speed, speed, w[keep], vr[:, keep], vl[:, keep])
-        return _Sample(speed, w[keep], d, vr[:, keep])
+        keep = order[wi[order] >= 0]
+        # complex vectors of the kept members (Im p >= 0): re + i im of columns (k, k+1)
+        pair = wi[keep] > 0
+        nxt = keep + pair
+        both = np.hstack([vr_raw, vl_raw])
+        n = vr_raw.shape[1]
+        idx = np.concatenate([keep, keep + n])
+        vecs = both[:, idx] + 1j * (both[:, np.concatenate([nxt, nxt + n])] * np.concatenate([pair, pair]))
+        vr, vlc = vecs[:, :keep.size], vecs[:, keep.size:].conj()
+        d = (vlc * (self.minus_a1 @ vr)).sum(axis=0) / ((vlc * vr).sum(axis=0) * (speed * speed))
+        return _Sample(speed, w[keep], d, vr)
 
     def label(self, vector: np.ndarray) -> tuple[str, np.ndarray]:
         gamma = normalise_shape(self.form.shapes_of(vector[:, None])[:, 0])
-        return mode_label(self.model, gamma), gamma
+        if self.scales is None:
+            self.scales = coordinate_scales(self.model)
+        return mode_label(self.model, gamma, self.scales), gamma
 
 
 def _match(a: _Sample, b: _Sample) -> list[tuple[int, int]]:
@@ -215,12 +235,20 @@ def _match(a: _Sample, b: _Sample) -> list[tuple[int, int]]:
     which would cost a fifth of a second of start-up for a handful of pairs)."""
     if not len(a.eigenvalues) or not len(b.eigenvalues):
         return []
+    key = (id(a), id(b))
+    if key in _MATCH_CACHE:
+        return _MATCH_CACHE[key]
     dv = b.speed - a.speed
     pred_a = a.eigenvalues + a.derivatives * dv
     pred_b = b.eigenvalues - b.derivatives * dv
-    scale = np.maximum(np.abs(a.eigenvalues)[:, None], np.abs(b.eigenvalues)[None, :]) + 1e-300
-    cost = (np.abs(pred_a[:, None] - b.eigenvalues[None, :]) +
-            np.abs(a.eigenvalues[:, None] - pred_b[None, :])) / scale
+    cost = np.abs(pred_a[:, None] - b.eigenvalues) + np.abs(a.eigenvalues[:, None] - pred_b)
+    cost /= np.abs(b.eigenvalues) + 1e-300
+    if cost.shape[0] == cost.shape[1]:
+        best = np.argmin(cost, axis=1)
+        if len(set(best.tolist())) == len(best):   # nearest neighbours already form a permutation
+            pairs = list(enumerate(best.tolist()))
+            _MATCH_CACHE[key] = pairs
+            return pairs
     pairs, used_i, used_j = [], set(), set()
     for flat in np.argsort(cost, axis=None, kind="stable"):
         i, j = divmod(int(flat), cost.shape[1])
@@ -230,7 +258,11 @@ def _match(a: _Sample, b: _Sample) -> list[tuple[int, int]]:
             used_j.add(j)
             if len(pairs) == min(cost.shape):
                 break
+    _MATCH_CACHE[key] = pairs
     return pairs
+
+
+_MATCH_CACHE: dict = {}
 
 
 def _hermite(v0, v1, r0, r1, d0, d1):
@@ -244,17 +276,32 @@ def _hermite(v0, v1, r0, r1, d0, d1):
     return np.array([c3, c2, c1, c0])
 
 
-def _interior_max(v0, v1, r0, r1, d0, d1) -> tuple[float, float]:
-    """(max of the Hermite interpolant on [v0, v1], speed of it)."""
-    c = _hermite(v0, v1, r0, r1, d0, d1)
+def _interior_max(v0: float, v1: float, r0: float, r1: float, d0: float, d1: float) -> tuple[float, float]:
+    """(max, speed of the max, whether it is interior) of the cubic Hermite interpolant of Re p on [v0, v1].
+
+    The interpolant's derivative is a quadratic, solved in closed form (plain floats:
+    a handful of modes per interval make NumPy's per-call cost the larger one)."""
+    h = v1 - v0
+    m0, m1 = d0 * h, d1 * h
+    c1 = m0
+    c2 = 3.0 * (r1 - r0) - 2.0 * m0 - m1
+    c3 = 2.0 * (r0 - r1) + m0 + m1
+    a, b, c = 3.0 * c3, 2.0 * c2, c1
     ts = [0.0, 1.0]
-    dc = np.polyder(c)
-    for t in np.roots(dc) if np.any(dc) else []:
-        if abs(t.imag) < 1e-12 and 0.0 < t.real < 1.0:
-            ts.append(t.real)
-    vals = [np.polyval(c, t) for t in ts]
-    k = int(np.argmax(vals))
-    return float(vals[k]), v0 + ts[k] * (v1 - v0)
+    if a != 0.0:
+        disc = b * b - 4.0 * a * c
+        if disc >= 0.0:
+            sq = math.sqrt(disc)
+            ts += [(-b + sq) / (2.0 * a), (-b - sq) / (2.0 * a)]
+    elif b != 0.0:
+        ts.append(-c / b)
+    best_v, best_t = -math.inf, 0.0
+    for t in ts:
+        if 0.0 <= t <= 1.0:
+            val = r0 + t * (c1 + t * (c2 + t * c3))
+            if val > best_v:
+                best_v, best_t = val, t
+    return best_v, v0 + best_t * h, 0.0 < best_t < 1.0
 
 
 def _hermite_root(v0, v1, r0, r1, d0, d1) -> float:
@@ -272,53 +319,49 @@ def _neutral(p: complex) -> bool:
 def _locate(ev: _Evaluator, a: _Sample, ia: int, b: _Sample, ib: int, tol: float) -> Crossing:
     """Newton on Re p(V) = 0 inside the bracket [a.speed, b.speed] for the tracked mode (ia, ib)."""
     lo, hi = a.speed, b.speed
-    r_lo, r_hi = a.eigenvalues[ia].real, b.eigenvalues[ib].real
-    p_lo, p_hi = a.eigenvalues[ia], b.eigenvalues[ib]
-    d_lo, d_hi = a.derivatives[ia], b.derivatives[ib]
-    destabilising = r_lo < 0
-    v = _hermite_root(lo, hi, r_lo, r_hi, d_lo.real, d_hi.real)
-    # predicted eigenvalue at v, from the nearer end
+    p_lo, p_hi = complex(a.eigenvalues[ia]), complex(b.eigenvalues[ib])
+    d_lo, d_hi = complex(a.derivatives[ia]), complex(b.derivatives[ib])
+    destabilising = p_lo.real < 0
+    v = _hermite_root(lo, hi, p_lo.real, p_hi.real, d_lo.real, d_hi.real)
+    last_step = None
     for _ in range(MAX_ITER):
+        # the eigenvalue predicted at v from the nearer end of the bracket identifies the mode
         ref_v, ref_p, ref_d = (lo, p_lo, d_lo) if abs(v - lo) <= abs(hi - v) else (hi, p_hi, d_hi)
         predicted = ref_p + ref_d * (v - ref_v)
-        w, vr, vl = ev.full(v)
-        k = int(np.argmin(np.abs(w - predicted)))
-        if w[k].imag < 0:
-            k = int(np.argmin(np.abs(w - np.conj(w[k]))))  # the member with Im >= 0
-        p = w[k]
-        d = eigenvalue_derivatives(ev.form.inverse_speed, v, w[k:k + 1], vr[:, k:k + 1], vl[:, k:k + 1])[0]
+        ev.count += 1
+        w, wi, vr_raw, vl_raw = eig_lr(ev.form.state_matrix(v), raw=True)
+        k = int(np.argmin(np.abs(w - (predicted if predicted.imag >= 0 else predicted.conjugate()))))
+        if wi[k] < 0:
+            k -= 1   # the member with Im >= 0 comes first in LAPACK's storage
+        vr = pick_eigenvectors(wi, vr_raw, np.array([k]))
+        vl = pick_eigenvectors(wi, vl_raw, np.array([k]))
+        p = complex(w[k])
+        d = complex(((vl.conj() * (ev.minus_a1 @ vr)).sum() / (vl.conj() * vr).sum()) / (v * v))
         r, dr = p.real, d.real
-        # shrink the bracket
-        if (r < 0) == destabilising:
+        if (r < 0) == destabilising:   # shrink the bracket
             lo, p_lo, d_lo = v, p, d
         else:
             hi, p_hi, d_hi = v, p, d
         step = -r / dr if dr != 0 and math.isfinite(dr) else math.inf
-        if abs(step) <= tol * v:
-            v_new = v + step
-            label, gamma = ev.label(vr[:, k])
-            p_c = complex(0.0, p.imag + d.imag * step)
-            kind = "hopf" if abs(p.imag) > NEUTRAL_TOL * max(abs(p), 1e-300) and p.imag != 0 else "divergence"
-            if kind == "divergence":
-                p_c = 0j
-            return Crossing(speed=float(v_new), eigenvalue=p_c, kind=kind,
+        # Newton converges quadratically: with K = |s_k| / s_(k-1)^2 from the last two steps, the
+        # error left after this step is about K s_k^2; accept when that is well below the tolerance
+        # (or when the step itself is) without spending another eigen-analysis
+        converged = abs(step) <= tol * v or (
+            last_step is not None and last_step != 0 and math.isfinite(step)
+            and abs(step) < 0.1 * abs(last_step)
+            and abs(step) ** 3 / last_step ** 2 <= 0.1 * tol * v)
+        last_step = step
+        if converged or hi - lo <= tol * v:
+            v_c = v + step if converged else 0.5 * (lo + hi)
+            label, gamma = ev.label(vr[:, 0])
+            hopf = p.imag != 0 and abs(p.imag) > NEUTRAL_TOL * abs(p)
+            p_c = complex(0.0, p.imag + (d.imag * step if converged else 0.0)) if hopf else 0j
+            return Crossing(speed=float(v_c), eigenvalue=p_c, kind="hopf" if hopf else "divergence",
                             direction="destabilising" if destabilising else "stabilising",
-                            frequency_hz=abs(p_c.imag) / (2 * math.pi), label=label, derivative=complex(d),
-                            shape=gamma)
+                            frequency_hz=abs(p_c.imag) / (2 * math.pi), label=label, derivative=d, shape=gamma)
         v_new = v + step
-        width = hi - lo
-        if not (lo < v_new < hi) or abs(step) > 0.5 * width:
-            # Newton leaves the bracket or converges slowly: bisection, unless the secant is inside
-            v_new = 0.5 * (lo + hi)
-        if width <= tol * v:
-            v_new = 0.5 * (lo + hi)
-            label, gamma = ev.label(vr[:, k])
-            kind = "hopf" if p.imag != 0 else "divergence"
-            pc = complex(0.0, p.imag) if kind == "hopf" else 0j
-            return Crossing(speed=float(v_new), eigenvalue=pc, kind=kind,
-                            direction="destabilising" if destabilising else "stabilising",
-                            frequency_hz=abs(pc.imag) / (2 * math.pi), label=label, derivative=complex(d),
-                            shape=gamma)
+        if not (lo < v_new < hi) or abs(step) > 0.5 * (hi - lo):
+            v_new = 0.5 * (lo + hi)   # Newton leaves the bracket or converges slowly: bisection
         v = v_new
     raise RequestError("the crossing could not be located (no convergence)")  # pragma: no cover
 
@@ -335,12 +378,41 @@ def _speed_arg(v, name):
     return v
 
 
-def _scan_speeds(vmin: float, vmax: float) -> np.ndarray:
+def _scan_speeds(vmin: float, vmax: float) -> list[float]:
     n = max(3, int(math.ceil(math.log(vmax / vmin) / math.log(SCAN_RATIO))) + 1)
-    return np.geomspace(vmin, vmax, n)
+    ratio = vmax / vmin
+    return [vmin] + [vmin * ratio ** (k / (n - 1)) for k in range(1, n - 1)] + [vmax]
 
 
-def critical_speed(model: Model | str, vmin: float, vmax: float, tol: float = 1e-6,
+class CriticalSpeedSolver:
+    """A model formulated once for many critical-speed searches (design studies).
+
+    Parameters
+    ----------
+    model : Model or str
+    method : {"nullspace", "projector"}
+
+    Examples
+    --------
+    >>> solver = CriticalSpeedSolver("cooperrider")
+    >>> [round(solver.solve(v0, 100.0).critical_speed, 2) for v0 in (10.0, 20.0)]
+    [63.13, 63.13]
+    """
+
+    def __init__(self, model: Model | str, method: str = "nullspace", variant: str | None = None, overrides=()):
+        if not isinstance(model, Model):
+            model = load_model(model, variant=variant, overrides=overrides)
+        self.model = model
+        self.method = method
+        form = formulate(assemble(model), method)
+        self.formulation = deflate(form) if method == "nullspace" else form
+
+    def solve(self, vmin, vmax, tol: float = 1e-6, all_crossings: bool = False) -> "CriticalSpeed":
+        """The critical speed in [vmin, vmax] (m/s, or strings with units); see :func:`critical_speed`."""
+        return _solve(self.model, self.formulation, self.method, vmin, vmax, tol, all_crossings)
+
+
+def critical_speed(model: Model | str, vmin, vmax, tol: float = 1e-6,
                    method: str = "nullspace", all_crossings: bool = False, variant: str | None = None,
                    overrides=()) -> CriticalSpeed:
     """The lowest speed in [vmin, vmax] at which the motion loses stability.
@@ -367,11 +439,13 @@ def critical_speed(model: Model | str, vmin: float, vmax: float, tol: float = 1e
     --------
     >>> from railstab import critical_speed
     >>> r = critical_speed("wheelset", 1.0, 100.0)
-    >>> round(r.critical_speed, 3) > 0
-    True
+    >>> round(r.critical_speed, 3)
+    90.508
     """
-    if not isinstance(model, Model):
-        model = load_model(model, variant=variant, overrides=overrides)
+    return CriticalSpeedSolver(model, method, variant, overrides).solve(vmin, vmax, tol, all_crossings)
+
+
+def _solve(model: Model, form: Formulation, method: str, vmin, vmax, tol, all_crossings) -> CriticalSpeed:
     vmin, vmax = (_speed_arg(v, name) for v, name in ((vmin, "vmin"), (vmax, "vmax")))
     for name, v in (("vmin", vmin), ("vmax", vmax)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -380,53 +454,63 @@ def critical_speed(model: Model | str, vmin: float, vmax: float, tol: float = 1e
         raise RequestError(f"the speed range is empty: {vmin:g} m/s is not below {vmax:g} m/s")
     if not (0 < tol < 0.1):
         raise RequestError(f"the tolerance must be between 0 and 0.1, got {tol!r}")
-    form = formulate(assemble(model), method)
-    if method == "nullspace":
-        form = deflate(form)
     ev = _Evaluator(form, model)
-    samples = [ev.sample(float(v)) for v in _scan_speeds(vmin, vmax)]
-
-    # dips: split intervals where a tracked mode's interpolated real part rises above zero
-    splits = 0
-    i = 0
-    while i < len(samples) - 1 and splits < MAX_SPLITS:
-        a, b = samples[i], samples[i + 1]
-        split_at = None
-        for ia, ib in _match(a, b):
-            pa, pb = a.eigenvalues[ia], b.eigenvalues[ib]
-            if pa.real >= 0 or pb.real >= 0 or _neutral(pa) or _neutral(pb):
-                continue
-            top, where = _interior_max(a.speed, b.speed, pa.real, pb.real, a.derivatives[ia].real,
-                                       b.derivatives[ib].real)
-            if top > NEUTRAL_TOL * max(abs(pa), abs(pb)):
-                split_at = where
-                break
-        if split_at is not None and a.speed < split_at < b.speed:
-            samples.insert(i + 1, ev.sample(split_at))
-            splits += 1
-            continue  # look at the left half again
-        i += 1
-
+    scan = [float(v) for v in _scan_speeds(vmin, vmax)]
+    samples = [ev.sample(scan[0])]
     low = samples[0]
     unstable_low = [(p, ev.label(low.vectors[:, j])[0]) for j, p in enumerate(low.eigenvalues)
                     if p.real > 0 and not _neutral(p)]
-
+    # the first loss of stability only: stop at the first destabilising crossing (the scan goes up)
+    first_only = not all_crossings and not unstable_low
     crossings: list[Crossing] = []
-    for a, b in zip(samples[:-1], samples[1:]):
-        for ia, ib in _match(a, b):
-            pa, pb = a.eigenvalues[ia], b.eigenvalues[ib]
-            if _neutral(pa) or _neutral(pb):
+    splits, i, nxt = 0, 0, 1
+    while True:
+        if i == len(samples) - 1:
+            if nxt == len(scan):
+                break
+            samples.append(ev.sample(scan[nxt]))   # the scan is evaluated lazily, upwards
+            nxt += 1
+        a, b = samples[i], samples[i + 1]
+        pairs = _match(a, b)
+        ea, eb = a.eigenvalues.tolist(), b.eigenvalues.tolist()
+        da, db = a.derivatives.real.tolist(), b.derivatives.real.tolist()
+        # 1. a dip of a mode stable at both ends: split the interval and look again
+        split_at, best = None, 0.0
+        if splits < MAX_SPLITS:
+            for ia, ib in pairs:
+                pa, pb = ea[ia], eb[ib]
+                band = NEUTRAL_TOL * max(abs(pa), abs(pb))
+                if pa.real >= -band or pb.real >= -band:
+                    continue   # a crossing or a neutral mode, not a dip
+                top, where, interior = _interior_max(a.speed, b.speed, pa.real, pb.real, da[ia], db[ib])
+                # a dip: the interpolant rises above zero, or the mode turns round inside the interval
+                # and comes near zero (within DIP_MARGIN of its smaller end value): a cubic may miss
+                # the top of a wide bump, so look closer
+                near = interior and top > -DIP_MARGIN * min(-pa.real, -pb.real)
+                if (top > band or near) and (b.speed - a.speed) > MIN_SPLIT * b.speed:
+                    score = top - band if top > band else top + DIP_MARGIN * min(-pa.real, -pb.real)
+                    if score > best or split_at is None:
+                        best, split_at = score, where
+        if split_at is not None and a.speed < split_at < b.speed:
+            samples.insert(i + 1, ev.sample(split_at))
+            splits += 1
+            continue
+        # 2. sign changes: crossings
+        found = False
+        for ia, ib in pairs:
+            pa, pb = ea[ia], eb[ib]
+            if _neutral(pa) or _neutral(pb) or (pa.real < 0) == (pb.real < 0):
                 continue
-            if (pa.real < 0) != (pb.real < 0):
-                destab = pa.real < 0
-                if not all_crossings and not destab:
-                    continue
-                crossings.append(_locate(ev, a, ia, b, ib, tol))
-                if not all_crossings and not unstable_low:
-                    break
-        if crossings and not all_crossings and not unstable_low:
+            if not all_crossings and pa.real >= 0:
+                continue   # re-stabilisation: only with all_crossings
+            crossings.append(_locate(ev, a, ia, b, ib, tol))
+            found = True
+        if found and first_only:
             break
+        i += 1
+
     crossings.sort(key=lambda c: c.speed)
+    _MATCH_CACHE.clear()
     if unstable_low:
         status, critical = "unstable-at-low-end", None
     else:

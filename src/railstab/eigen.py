@@ -25,7 +25,23 @@ def complex_eigenvectors(wi: np.ndarray, vr: np.ndarray) -> np.ndarray:
     return v
 
 
-def eig_lr(a: np.ndarray):
+def pick_eigenvectors(wi: np.ndarray, v: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """Complex eigenvectors of the chosen columns only, from LAPACK's real storage.
+
+    A column j with wi[j] > 0 is re + i im of columns (j, j+1); one with wi[j] < 0 is the
+    conjugate, re - i im of columns (j-1, j); a real one is itself."""
+    cols = np.asarray(columns)
+    out = v[:, cols].astype(complex)
+    pos = wi[cols] > 0
+    neg = wi[cols] < 0
+    if pos.any():
+        out[:, pos] += 1j * v[:, cols[pos] + 1]
+    if neg.any():
+        out[:, neg] = v[:, cols[neg] - 1] - 1j * v[:, cols[neg]]
+    return out
+
+
+def eig_lr(a: np.ndarray, raw: bool = False):
     """Eigenvalues, right and left eigenvectors of a real matrix (one dgeev call).
 
     Returns
@@ -39,6 +55,8 @@ def eig_lr(a: np.ndarray):
     wr, wi, vl, vr, info = lapack.dgeev(a, compute_vl=1, compute_vr=1)
     if info != 0:  # pragma: no cover - QR did not converge
         raise np.linalg.LinAlgError(f"dgeev failed (info = {info})")
+    if raw:  # (w, wi, vr, vl) with LAPACK's real storage, for pick_eigenvectors
+        return wr + 1j * wi, wi, vr, vl
     return wr + 1j * wi, complex_eigenvectors(wi, vr), complex_eigenvectors(wi, vl)
 
 
