@@ -3,7 +3,8 @@
 Pipeline: model file -> :func:`load_model` (validated :class:`Model`) ->
 :func:`assemble` (:class:`SystemMatrices` M, B, C, F, K, L) -> :func:`formulate`
 (state matrix A(V), ``projector`` or ``nullspace``) -> :func:`modes`
-(:class:`ModalAnalysis`: eigenvalues, kinds, shapes, labels, verdict).
+(:class:`ModalAnalysis`: eigenvalues, kinds, shapes, labels, verdict),
+:func:`critical_speed` and :func:`sweep` (tracked modes over speed).
 """
 
 from .assembly import SystemMatrices, assemble, point_jacobian
@@ -11,11 +12,21 @@ from .creep import hertz_contact, kalker_coefficients
 from .errors import ModelError, RailstabError, RailstabWarning, RequestError
 from .formulation import Formulation, formulate
 from .model import Model, bundled_models, load_model, model_from_dict
+from .critical import CriticalSpeed, CriticalSpeedSolver, critical_speed
 from .modes import ModalAnalysis, Mode, modes
+from .spectrum import Spectrum, spectrum
+from .sweep import Sweep, sweep
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "CriticalSpeed",
+    "CriticalSpeedSolver",
+    "Spectrum",
+    "Sweep",
+    "critical_speed",
+    "spectrum",
+    "sweep",
     "Formulation",
     "ModalAnalysis",
     "Mode",
