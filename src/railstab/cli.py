@@ -84,6 +84,31 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--plot", metavar="FILE", help="root locus, damping and frequency against speed "
                     "(png, svg, pdf)")
 
+    cp = sub.add_parser("compare", help="variants side by side (Table 2), modes paired by MAC",
+                        description="Eigenvalues of several variants side by side, physical modes paired "
+                                    "with the first variant's by eigenvector similarity (MAC) and eigenvalue.")
+    _common(cp)
+    cp.add_argument("--variants", required=True, help="comma-separated variants, the first is the reference "
+                    "(e.g. SF,SAJ,SAJ+SCX; 'none' for the file as written)")
+    cp.add_argument("--speed", help="speed, m/s or with units; default the model's")
+    cp.add_argument("--method", choices=("projector", "nullspace"), default="projector")
+    cp.add_argument("--shapes", metavar="J[,J...]", help="mode shapes of the reference's modes J and their "
+                    "counterparts, side by side (Table 3)")
+
+    lm = sub.add_parser("limit", help="elastic connections of growing stiffness against rigid ones",
+                        description="The stiff limit: the chosen directions of the chosen connections made "
+                                    "stiffer and stiffer against the same model with them rigid.")
+    _common(lm)
+    lm.add_argument("--connections", default="*", metavar="PATTERN", help="connection names (* wildcards)")
+    lm.add_argument("--directions", default="x,y", help="comma-separated directions (default x,y)")
+    lm.add_argument("--stiffness", default="1e7:1e12", metavar="KMIN:KMAX",
+                    help="stiffness range, N/m or with units (default 1e7:1e12), spaced logarithmically")
+    lm.add_argument("--steps", type=int, default=11, help="number of stiffnesses (default 11)")
+    lm.add_argument("--speed", help="speed, m/s or with units; default the model's")
+    lm.add_argument("--method", choices=("projector", "nullspace"), default="projector")
+    lm.add_argument("--mode", type=int, help="constrained mode j for the plot (default the least stable)")
+    lm.add_argument("--plot", metavar="FILE", help="the paper's Fig. 2 and the eigenvalue paths (png, svg, pdf)")
+
     c = sub.add_parser("check", help="validate a model and summarise it (coordinates, constraints, rank)",
                        description="Validate a model file (and every variant in it) and summarise it.")
     _common(c, ("table", "json", "csv"))
@@ -211,6 +236,56 @@ def _cmd_sweep(args) -> int:
     return EXIT_OK
 
 
+def _cmd_compare(args) -> int:
+    from .compare import compare
+    from .model import parse_override
+    from .output import compare_table, to_json
+
+    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    shapes = None
+    if args.shapes:
+        try:
+            shapes = [int(x) for x in args.shapes.split(",")]
+        except ValueError:
+            raise RequestError(f"--shapes: expected mode numbers like 2,8, got {args.shapes!r}") from None
+    overrides = [parse_override(s) for s in args.overrides]
+    res = compare(args.model or DEFAULT_MODEL, variants, speed=_speed(args.speed), method=args.method,
+                  overrides=overrides)
+    print(to_json(res.to_dict()) if args.format == "json" else compare_table(res, shapes))
+    return EXIT_OK
+
+
+def _cmd_limit(args) -> int:
+    import numpy as np
+
+    from .compare import stiff_limit
+    from .output import limit_table, to_json
+    from .units import to_si
+
+    _check_plot_path(args.plot)
+    parts = args.stiffness.split(":")
+    if len(parts) != 2:
+        raise RequestError(f"--stiffness: expected KMIN:KMAX, got {args.stiffness!r}")
+    dirs = [d.strip() for d in args.directions.split(",") if d.strip()]
+    dim = "angular_stiffness" if dirs == ["yaw"] else "stiffness"
+    try:
+        lo, hi = (to_si(p.strip(), dim) for p in parts)
+    except ModelError as exc:
+        raise RequestError(f"--stiffness: {exc.message}") from None
+    if not 0 < lo < hi:
+        raise RequestError(f"--stiffness: expected 0 < KMIN < KMAX, got {args.stiffness!r}")
+    if not 2 <= args.steps <= 1000:
+        raise RequestError(f"--steps: expected 2 to 1000, got {args.steps}")
+    model = _load(args)
+    res = stiff_limit(model, args.connections, dirs, np.geomspace(lo, hi, args.steps), speed=_speed(args.speed),
+                      method=args.method)
+    print(to_json(res.to_dict()) if args.format == "json" else limit_table(res))
+    if args.plot:
+        _agg()
+        _save(res.plot(mode=args.mode), args.plot)
+    return EXIT_OK
+
+
 def _indices(text: str, result) -> list[int]:
     if text == "least":
         worst = result.least_stable
@@ -329,7 +404,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.command is None:
             return _cmd_none(parser)
         return {"modes": _cmd_modes, "check": _cmd_check, "models": _cmd_models,
-                "critical-speed": _cmd_critical, "sweep": _cmd_sweep}[args.command](args)
+                "critical-speed": _cmd_critical, "sweep": _cmd_sweep, "compare": _cmd_compare,
+                "limit": _cmd_limit}[args.command](args)
     except RailstabError as exc:
         return _fail(str(exc))
     except BrokenPipeError:  # e.g. piped into head

@@ -235,8 +235,8 @@ class Model:
 
     def with_overrides(self, overrides: Iterable[tuple[str, Any]] = (), variant: str | None = None) -> "Model":
         """A new model from this one's file with further overrides or another variant."""
-        return model_from_dict(self.raw, source=self.source, variant=variant or self.variant,
-                               overrides=overrides)
+        return model_from_dict(self.raw, source=self.source, variant=variant or self.variant or "none",
+                               overrides=list(overrides))
 
 
 # --------------------------------------------------------------------------- helpers

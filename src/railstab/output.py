@@ -336,3 +336,108 @@ def sweep_table(res) -> str:
     else:
         lines.append("no mode crosses Re p = 0 on the grid")
     return "\n".join(lines)
+
+
+def compare_table(cmp, shapes=None) -> str:
+    """Variants side by side in the form of the paper's Table 2, modes paired with the first variant."""
+    names = list(cmp.results)
+    ref_name = names[0]
+    ref = cmp.results[ref_name]
+    v = cmp.speed
+    lines = [f"{cmp.model_name}", f"V = {v:.4g} m/s ({v * 3.6:.4g} km/h); modes paired with {ref_name} by MAC "
+             f"and eigenvalue (MAC >= 0.5)", ""]
+    counts = [(n, r.counts()) for n, r in cmp.results.items()]
+    lines.append(_table(("variant", "constraint rows", "physical", "zero", "spurious", "verdict"),
+                        [(n, cmp.results[n].formulation.rank, c["physical"], c["zero"], c["spurious"],
+                          cmp.results[n].verdict) for n, c in counts], ["<", ">", ">", ">", ">", "<"]))
+    lines.append("")
+    header = [f"{ref_name} j", "p_j (1/s)"]
+    for n in names[1:]:
+        header += [f"{n} j", "p_j (1/s)", "MAC"]
+    header.append("label")
+    rows = []
+    for m in ref.physical:
+        if m.eigenvalue.imag < 0:
+            continue
+        row = [str(m.index), format_eigenvalue(m.eigenvalue, pair=m.eigenvalue.imag > 0)]
+        for n in names[1:]:
+            hit = cmp.counterpart(n, m.index)
+            row += ["-", "no counterpart", ""] if hit is None else \
+                [str(hit[0].index), format_eigenvalue(hit[0].eigenvalue, pair=hit[0].eigenvalue.imag > 0),
+                 f"{hit[1]:.3f}"]
+        row.append(m.label)
+        rows.append(row)
+    lines.append(_table(header, rows, ["<", ">"] + ["<", ">", ">"] * (len(names) - 1) + ["<"]))
+    for n in names[1:]:
+        paired = {b.index for _, b, _, _ in cmp.pairs[n]}
+        extra = [m for m in cmp.results[n].physical if m.eigenvalue.imag >= 0 and m.index not in paired]
+        if extra:
+            lines.append("")
+            lines.append(f"{n}: physical modes with no counterpart in {ref_name}:")
+            for m in extra:
+                lines.append(f"  j = {m.index}: p = {format_eigenvalue(m.eigenvalue, pair=m.eigenvalue.imag > 0)} "
+                             f"1/s, {m.label}")
+    if shapes:
+        for j in shapes:
+            lines.append("")
+            lines.append(_shape_side_by_side(cmp, j))
+    return "\n".join(lines)
+
+
+def _shape_side_by_side(cmp, j: int) -> str:
+    names = list(cmp.results)
+    ref = cmp.results[names[0]]
+    if not 1 <= j <= len(ref.modes):
+        from .errors import RequestError
+
+        raise RequestError(f"--shapes: {names[0]} has no mode {j}")
+    cols = [(names[0], ref.modes[j - 1])]
+    for n in names[1:]:
+        hit = cmp.counterpart(n, j)
+        if hit is not None:
+            cols.append((n, hit[0]))
+    header = ["coordinate"]
+    for n, m in cols:
+        header += [f"{n} j={m.index} |γ|", "arg γ"]
+    rows = []
+    for c in ref.coordinates:
+        row = [c]
+        for n, m in cols:
+            coords = cmp.results[n].coordinates
+            g = m.shape[coords.index(c)] if c in coords else 0
+            row += ["", ""] if abs(g) < 5e-3 else [f"{abs(g):.2f}", f"{float(np.angle(g)) + 0.0:.2f}"]
+        rows.append(row)
+    title = f"Mode shapes of {names[0]} j = {j} and counterparts (Table 3 form; arg in rad):"
+    return title + "\n" + _table(header, rows, ["<"] + [">"] * (len(header) - 1))
+
+
+def limit_table(lim) -> str:
+    """The stiff limit: each constrained mode against its elastic counterparts."""
+    k = lim.stiffness
+    m = lim.model
+    lines = [m.name + (f", variant {m.variant}" if m.variant else ""),
+             f"connections {', '.join(lim.connections)}: directions {', '.join(lim.directions)} elastic "
+             f"({k[0]:.3g} to {k[-1]:.3g}, {len(k)} steps) against rigid; V = {lim.speed:.4g} m/s", ""]
+    show = sorted({0, len(k) // 2, len(k) - 1})
+    header = ["j", "constrained p (1/s)"] + [f"dist @ {k[i]:.2g}" for i in show] + ["MAC @ max", "label"]
+    rows = []
+    for pr in lim.pairs:
+        d = [f"{pr.relative_distance[i]:.2e}" if pr.relative_distance[i] is not None else "-" for i in show]
+        last = pr.mac[-1]
+        rows.append([pr.index, format_eigenvalue(pr.constrained, pair=pr.constrained.imag > 0)] + d +
+                    ["-" if last is None else f"{last:.5f}", pr.label])
+    lines.append(_table(header, rows, ["<", ">"] + [">"] * len(show) + [">", "<"]))
+    lines.append("")
+    lines.append(f"fitted rate: relative distance ~ stiffness^{lim.rate:.3f}" if lim.rate is not None
+                 else "fitted rate: not enough points")
+    top = [u for u in lim.unmatched if u["stiffness"] == k[-1]]
+    prev = [u for u in lim.unmatched if len(k) > 1 and u["stiffness"] == k[-2]]
+    lines.append(f"elastic modes with no constrained counterpart (they break the constraints): {len(top)} "
+                 f"at {k[-1]:.3g}")
+    if top and prev:
+        f1 = np.median([u["frequency_hz"] for u in top])
+        f0 = np.median([u["frequency_hz"] for u in prev])
+        if f0 > 0:
+            growth = math.log(f1 / f0) / math.log(k[-1] / k[-2])
+            lines.append(f"  their median frequency {f1:.4g} Hz grows like stiffness^{growth:.3f} (sqrt: 0.5)")
+    return "\n".join(lines)
