@@ -167,3 +167,30 @@ def test_cli_compare_and_limit(cli, tmp_path):
     assert code == 2 and "no connection matches" in err
     code, _, err = cli("compare", "--variants", "SF,XYZ")
     assert code == 2 and "no variant 'XYZ'" in err
+
+
+def test_the_reproduction_document_is_regenerated_by_its_script(tmp_path):
+    pytest.importorskip("matplotlib")
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).parents[1] / "docs" / "reproduce_paper.py"
+    proc = subprocess.run([sys.executable, str(script), "--out", str(tmp_path)], capture_output=True, text=True,
+                          env={**__import__("os").environ, "MPLBACKEND": "Agg"})
+    assert proc.returncode == 0, proc.stderr
+    text = (tmp_path / "paper.md").read_text()
+    assert (tmp_path / "fig2.png").stat().st_size > 20_000
+    for heading in ("## Table 2", "## Table 3", "## The stiff limit", "## Critical speeds", "## What agrees"):
+        assert heading in text
+    # the shapes of the paper's Table 3 are found among railstab's modes
+    macs = [float(m) for m in __import__("re").findall(r"MAC = ([0-9.]+)", text)]
+    assert len(macs) == 5 and min(macs) > 0.9
+    # the committed document is the script's output (numbers compared to their printed precision)
+    import re
+
+    committed = (Path(__file__).parents[1] / "docs" / "paper.md").read_text()
+    number = r"-?\d+\.?\d*(?:e[+-]?\d+)?"
+    assert re.sub(number, "#", committed) == re.sub(number, "#", text)
+    for a, b in zip(re.findall(number, committed), re.findall(number, text)):
+        assert float(a) == pytest.approx(float(b), rel=2e-2, abs=2e-2), (a, b)
