@@ -174,3 +174,66 @@ def test_first_crossing_is_found_whatever_the_range(case, lo_frac, hi_frac):
     res = solver.solve(lo_frac * expected, hi_frac * expected)
     assert res.critical_speed == pytest.approx(expected, rel=2e-6)
     assert res.evaluations <= 20
+
+
+# ----------------------------------------------------------------------------- review cases
+def _uncoupled(extra):
+    raw = wheelset_on_springs(*PARAMS[0])
+    raw.setdefault("bodies", []).append({"name": "b", "mass": 1000.0, "dofs": ["y"]})
+    raw["connections"].append({"name": "kb", "between": ["b", "ground"], "stiffness": {"y": extra[0]},
+                               "damping": {"y": extra[1]}})
+    return raw
+
+
+@pytest.mark.parametrize("k, c", [(3.844e6, 124.0), (2.5e6, 50.0), (4.9e6, 700.0)])
+@pytest.mark.parametrize("lo, hi", [(1.0, 400.0), (10.0, 300.0), (50.0, 120.0), (3.0, 95.0)])
+def test_an_uncoupled_mode_near_the_hunting_frequency_does_not_fool_newton(k, c, lo, hi):
+    # a separate lightly damped mass on a spring at about the hunting frequency: the wheelset's
+    # critical speed must not change (Hurwitz)
+    expected = hurwitz_critical_speed(*PARAMS[0], 1.0, 400.0)
+    res = critical_speed(build(_uncoupled((k, c))), lo, hi)
+    assert res.critical_speed == pytest.approx(expected, rel=2e-6)
+
+
+def test_two_wheelsets_report_the_lower_critical_speed():
+    a = wheelset_on_springs(*PARAMS[0])
+    b = wheelset_on_springs(*PARAMS[0][:7], PARAMS[0][7] * 1.1, PARAMS[0][8] * 1.1)
+    b["wheelsets"][0]["name"] = "ws2"
+    b["connections"][0].update(name="k2", between=["ws2", "ground"])
+    raw = {"model": {"name": "two"}, "wheelsets": a["wheelsets"] + b["wheelsets"],
+           "connections": a["connections"] + b["connections"]}
+    va = hurwitz_critical_speed(*PARAMS[0], 1.0, 400.0)
+    vb = hurwitz_critical_speed(*PARAMS[0][:7], PARAMS[0][7] * 1.1, PARAMS[0][8] * 1.1, 1.0, 400.0)
+    res = critical_speed(build(raw), 10.0, 300.0)
+    assert res.critical_speed == pytest.approx(min(va, vb), rel=2e-6)
+
+
+def test_every_reported_crossing_has_an_eigenvalue_on_the_axis():
+    model = load_model("cooperrider")
+    res = critical_speed(model, 0.0001, 10000.0, all_crossings=True)
+    form = formulate(assemble(model), "nullspace")
+    for c in res.crossings:
+        s = spectrum(form, [c.speed])
+        phys = s.eigenvalues[0][s.physical[0]]
+        assert np.min(np.abs(phys.real) / np.abs(phys)) < 1e-5, c
+    assert any(abs(c.speed - 112.403) < 0.01 for c in res.crossings)
+
+
+def test_a_range_starting_at_the_critical_speed():
+    from railstab.critical import CriticalSpeedSolver
+
+    s = CriticalSpeedSolver("wheelset")
+    vc = s.solve(1.0, 100.0, tol=1e-12).critical_speed
+    res = s.solve(vc, 100.0)
+    assert res.status != "stable-in-range"
+
+
+def test_a_failed_search_leaves_no_stale_state():
+    from railstab import RequestError
+    from railstab.critical import CriticalSpeedSolver
+
+    s = CriticalSpeedSolver("cooperrider")
+    for _ in range(2):
+        with pytest.raises(RequestError, match="speed range must lie within"):
+            s.solve(1.0, 2e5, all_crossings=True)
+    assert s.solve(10.0, 100.0).critical_speed == pytest.approx(63.12624, rel=1e-6)

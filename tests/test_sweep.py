@@ -148,3 +148,14 @@ def test_progress_bar_draws_on_a_terminal():
     silent = io.StringIO()
     ProgressBar("x", stream=silent)(1, 2)   # StringIO is not a terminal
     assert silent.getvalue() == ""
+
+
+def test_undamped_modes_make_no_false_crossings():
+    res = sweep("paper-18-100", np.linspace(1.0, 40.0, 40), variant="SF")
+    assert [round(c["speed"], 1) for c in res.crossings()] == [4.8]
+
+
+def test_nearly_repeated_real_eigenvalues_keep_their_tracks():
+    res = sweep("rigid-bogie", np.linspace(0.05, 5.0, 500))
+    counts = np.isfinite(res.eigenvalues).sum(axis=0)
+    assert np.all(counts == 500), counts

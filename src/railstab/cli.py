@@ -71,6 +71,9 @@ def _parser() -> argparse.ArgumentParser:
                     "re-stabilisation)")
     cs.add_argument("--method", choices=("nullspace", "projector"), default="nullspace",
                     help="formulation (default nullspace: fewer states, same physical eigenvalues)")
+    cs.add_argument("--verify", type=int, default=200, metavar="N",
+                    help="check max Re p on N speeds below the result (eigenvalues only) for windows of "
+                         "instability too narrow for the scan (default 200; 0 to skip)")
     cs.add_argument("--plot", metavar="FILE", help="plot Re p against speed with the crossings (png, svg, pdf)")
 
     sw = sub.add_parser("sweep", help="all physical eigenvalues over a speed grid, modes tracked",
@@ -108,6 +111,39 @@ def _parser() -> argparse.ArgumentParser:
     lm.add_argument("--method", choices=("projector", "nullspace"), default="projector")
     lm.add_argument("--mode", type=int, help="constrained mode j for the plot (default the least stable)")
     lm.add_argument("--plot", metavar="FILE", help="the paper's Fig. 2 and the eigenvalue paths (png, svg, pdf)")
+
+    st = sub.add_parser("study", help="critical speeds over parameter grids or samples (resumable, parallel)",
+                        description="Design study: the critical speed at every point of a parameter grid "
+                                    "(--vary) or sample (--sample), written to --output as chunks finish.")
+    _common(st)
+    st.add_argument("--vary", action="append", default=[], metavar="NAME=START:STOP:N[:log]",
+                    help="a grid axis over a parameter or key path (repeatable)")
+    st.add_argument("--sample", nargs="+", default=[], metavar="'NAME~uniform(a,b)'",
+                    help="sampled parameters: NAME~uniform(a,b), NAME~normal(mu,sigma), NAME~loguniform(a,b)")
+    st.add_argument("--samples", type=int, default=256, help="number of samples (default 256)")
+    st.add_argument("--design", choices=("sobol", "lhs", "random"), default="sobol",
+                    help="sampling design (default sobol, scrambled)")
+    st.add_argument("--seed", type=int, default=0, help="seed of the design (default 0)")
+    st.add_argument("--indices", action="store_true", help="first-order and total Sobol' indices "
+                    "(samples x (parameters + 2) evaluations; --samples a power of 2)")
+    st.add_argument("--range", dest="speed_range", default=DEFAULT_RANGE, metavar="VMIN:VMAX",
+                    help=f"speed range of the critical-speed search (default {DEFAULT_RANGE})")
+    st.add_argument("--tol", type=float, default=1e-6, help="relative tolerance (default 1e-6)")
+    st.add_argument("--output", metavar="FILE.csv", help="write (append) the points as they finish")
+    st.add_argument("--resume", action="store_true", help="continue an interrupted study in --output")
+    st.add_argument("--workers", type=int, help="local processes (default: the cores, for large studies)")
+    st.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed cluster (tcp://host:port)")
+    st.add_argument("--chunk", type=int, default=64, help="points per chunk (default 64)")
+    st.add_argument("--plot", metavar="FILE", help="V_c against a parameter, a contour map over two, or "
+                    "histogram and CDF (png, svg, pdf)")
+
+    se = sub.add_parser("sensitivity", help="derivatives of the critical speed with respect to every parameter",
+                        description="Sensitivity of the critical speed by implicit differentiation of "
+                                    "Re p(V, theta) = 0, as elasticities, ranked.")
+    _common(se)
+    se.add_argument("--range", dest="speed_range", default=DEFAULT_RANGE, metavar="VMIN:VMAX")
+    se.add_argument("--parameters", help="comma-separated parameter names (default: every numeric one)")
+    se.add_argument("--plot", metavar="FILE", help="tornado chart of the elasticities (png, svg, pdf)")
 
     c = sub.add_parser("check", help="validate a model and summarise it (coordinates, constraints, rank)",
                        description="Validate a model file (and every variant in it) and summarise it.")
@@ -198,7 +234,10 @@ def _cmd_critical(args) -> int:
     _check_plot_path(args.plot)
     lo, hi = _range(args.speed_range)
     model = _load(args)
-    res = critical_speed(model, lo, hi, tol=args.tol, method=args.method, all_crossings=args.all)
+    if not 0 <= args.verify <= 100_000:
+        raise RequestError(f"--verify: expected 0 to 100000 speeds, got {args.verify}")
+    res = critical_speed(model, lo, hi, tol=args.tol, method=args.method, all_crossings=args.all,
+                         verify=args.verify)
     print(to_json(res.to_dict()) if args.format == "json" else critical_table(res))
     if args.plot:
         _agg()
@@ -283,6 +322,70 @@ def _cmd_limit(args) -> int:
     if args.plot:
         _agg()
         _save(res.plot(mode=args.mode), args.plot)
+    return EXIT_OK
+
+
+def _cmd_study(args) -> int:
+    import numpy as np
+
+    from .model import parse_override
+    from .output import study_table, to_json
+    from .progress import ProgressBar
+    from .study import grid_points, parse_sample, parse_vary, run_study, sample_points, sobol_analysis
+
+    _check_plot_path(args.plot)
+    lo, hi = _range(args.speed_range)
+    if bool(args.vary) == bool(args.sample):
+        raise RequestError("give either --vary (a grid) or --sample (random or quasi-random points)")
+    if args.resume and not args.output:
+        raise RequestError("--resume needs --output")
+    if args.chunk < 1:
+        raise RequestError("--chunk must be at least 1")
+    overrides = [parse_override(s) for s in args.overrides]
+    source = args.model or DEFAULT_MODEL
+    bar = ProgressBar("study")
+    common = dict(variant=args.variant, overrides=overrides, tol=args.tol, output=args.output, resume=args.resume,
+                  workers=args.workers, scheduler=args.scheduler, chunk=args.chunk, progress=bar)
+    try:
+        if args.vary:
+            axes = [parse_vary(v) for v in args.vary]
+            res = run_study(source, [a.name for a in axes], grid_points(axes), lo, hi, axes=axes, **common)
+        else:
+            dists = [parse_sample(s) for s in args.sample]
+            if args.indices:
+                _, res = sobol_analysis(source, dists, args.samples, lo, hi, seed=args.seed, **common)
+            else:
+                pts = sample_points(dists, args.samples, args.design, args.seed)
+                res = run_study(source, [d.name for d in dists], pts, lo, hi, distributions=dists, **common)
+    finally:
+        bar.close()
+    if args.format == "json":
+        doc = {"model": res.model_name, "range": [lo, hi], "parameters": res.names, "summary": res.summary(),
+               "indices": res.indices, "output": args.output,
+               "points": [] if args.output else res.records}
+        print(to_json(doc))
+    else:
+        print(study_table(res, args.output))
+    if args.plot:
+        _agg()
+        _save(res.plot(), args.plot)
+    return EXIT_OK
+
+
+def _cmd_sensitivity(args) -> int:
+    from .output import sensitivity_table, to_json
+    from .sensitivity import sensitivity
+
+    _check_plot_path(args.plot)
+    lo, hi = _range(args.speed_range)
+    model = _load(args)
+    params = [p.strip() for p in args.parameters.split(",")] if args.parameters else None
+    res = sensitivity(model, lo, hi, parameters=params)
+    print(to_json(res.to_dict()) if args.format == "json" else sensitivity_table(res))
+    if args.plot:
+        _agg()
+        ax = res.plot()
+        _save(ax.figure, args.plot)
     return EXIT_OK
 
 
@@ -405,7 +508,7 @@ def main(argv: list[str] | None = None) -> int:
             return _cmd_none(parser)
         return {"modes": _cmd_modes, "check": _cmd_check, "models": _cmd_models,
                 "critical-speed": _cmd_critical, "sweep": _cmd_sweep, "compare": _cmd_compare,
-                "limit": _cmd_limit}[args.command](args)
+                "limit": _cmd_limit, "study": _cmd_study, "sensitivity": _cmd_sensitivity}[args.command](args)
     except RailstabError as exc:
         return _fail(str(exc))
     except BrokenPipeError:  # e.g. piped into head

@@ -222,6 +222,13 @@ class _Evaluator:
         d = (vlc * (self.minus_a1 @ vr)).sum(axis=0) / ((vlc * vr).sum(axis=0) * (speed * speed))
         return _Sample(speed, w[keep], d, vr)
 
+    def max_real(self, speed: float) -> float:
+        """max Re p over the physical eigenvalues (one eigenvalue-only analysis)."""
+        self.count += 1
+        w = self.form.eigenvalues_at(speed)
+        phys = w[np.argsort(np.abs(w), kind="stable")[self.cluster:]]
+        return float(_margins(phys).max()) if phys.size else -math.inf
+
     def label(self, vector: np.ndarray) -> tuple[str, np.ndarray]:
         gamma = normalise_shape(self.form.shapes_of(vector[:, None])[:, 0])
         if self.scales is None:
@@ -229,15 +236,15 @@ class _Evaluator:
         return mode_label(self.model, gamma, self.scales), gamma
 
 
-def _match(a: _Sample, b: _Sample) -> list[tuple[int, int]]:
+def _match(a: _Sample, b: _Sample, cache: dict | None = None) -> list[tuple[int, int]]:
     """Pairs (i in a, j in b) of the same mode: greedy assignment on the distance between each
     eigenvalue and the other end's prediction (cheapest pairs first; no scipy.optimize import,
     which would cost a fifth of a second of start-up for a handful of pairs)."""
     if not len(a.eigenvalues) or not len(b.eigenvalues):
         return []
     key = (id(a), id(b))
-    if key in _MATCH_CACHE:
-        return _MATCH_CACHE[key]
+    if cache is not None and key in cache:
+        return cache[key]
     dv = b.speed - a.speed
     pred_a = a.eigenvalues + a.derivatives * dv
     pred_b = b.eigenvalues - b.derivatives * dv
@@ -247,7 +254,8 @@ def _match(a: _Sample, b: _Sample) -> list[tuple[int, int]]:
         best = np.argmin(cost, axis=1)
         if len(set(best.tolist())) == len(best):   # nearest neighbours already form a permutation
             pairs = list(enumerate(best.tolist()))
-            _MATCH_CACHE[key] = pairs
+            if cache is not None:
+                cache[key] = pairs
             return pairs
     pairs, used_i, used_j = [], set(), set()
     for flat in np.argsort(cost, axis=None, kind="stable"):
@@ -258,11 +266,9 @@ def _match(a: _Sample, b: _Sample) -> list[tuple[int, int]]:
             used_j.add(j)
             if len(pairs) == min(cost.shape):
                 break
-    _MATCH_CACHE[key] = pairs
+    if cache is not None:
+        cache[key] = pairs
     return pairs
-
-
-_MATCH_CACHE: dict = {}
 
 
 def _hermite(v0, v1, r0, r1, d0, d1):
@@ -316,7 +322,7 @@ def _neutral(p: complex) -> bool:
     return abs(p.real) <= NEUTRAL_TOL * abs(p)
 
 
-def _locate(ev: _Evaluator, a: _Sample, ia: int, b: _Sample, ib: int, tol: float) -> Crossing:
+def _locate(ev: _Evaluator, a: _Sample, ia: int, b: _Sample, ib: int, tol: float) -> Crossing | None:
     """Newton on Re p(V) = 0 inside the bracket [a.speed, b.speed] for the tracked mode (ia, ib)."""
     lo, hi = a.speed, b.speed
     p_lo, p_hi = complex(a.eigenvalues[ia]), complex(b.eigenvalues[ib])
@@ -346,13 +352,15 @@ def _locate(ev: _Evaluator, a: _Sample, ia: int, b: _Sample, ib: int, tol: float
         # Newton converges quadratically: with K = |s_k| / s_(k-1)^2 from the last two steps, the
         # error left after this step is about K s_k^2; accept when that is well below the tolerance
         # (or when the step itself is) without spending another eigen-analysis
-        converged = abs(step) <= tol * v or (
+        converged = (abs(step) <= tol * v or (
             last_step is not None and last_step != 0 and math.isfinite(step)
             and abs(step) < 0.1 * abs(last_step)
-            and abs(step) ** 3 / last_step ** 2 <= 0.1 * tol * v)
+            and abs(step) ** 3 / last_step ** 2 <= 0.1 * tol * v)) and lo <= v + step <= hi
         last_step = step
         if converged or hi - lo <= tol * v:
             v_c = v + step if converged else 0.5 * (lo + hi)
+            if abs(p.real) > 1e-3 * abs(p) and not converged:
+                return None   # the tracked eigenvalue is not the one crossing here
             label, gamma = ev.label(vr[:, 0])
             hopf = p.imag != 0 and abs(p.imag) > NEUTRAL_TOL * abs(p)
             p_c = complex(0.0, p.imag + (d.imag * step if converged else 0.0)) if hopf else 0j
@@ -362,7 +370,108 @@ def _locate(ev: _Evaluator, a: _Sample, ia: int, b: _Sample, ib: int, tol: float
         v_new = v + step
         if not (lo < v_new < hi) or abs(step) > 0.5 * (hi - lo):
             v_new = 0.5 * (lo + hi)   # Newton leaves the bracket or converges slowly: bisection
+            last_step = None
         v = v_new
+    return None
+
+
+def _margins(ev: np.ndarray) -> np.ndarray:
+    """Re p - NEUTRAL_TOL |p|: positive exactly when an eigenvalue is unstable beyond the neutral band."""
+    return ev.real - NEUTRAL_TOL * np.abs(ev)
+
+
+def _max_real(s: _Sample) -> float:
+    """g(V) = max over the physical eigenvalues of Re p - NEUTRAL_TOL |p| (> 0: unstable)."""
+    return float(_margins(s.eigenvalues).max()) if s.eigenvalues.size else -math.inf
+
+
+def _unstable_count(s: _Sample) -> int:
+    """Number of physical eigenvalues (one per complex pair) with Re p beyond the neutral band."""
+    ev = s.eigenvalues
+    return int(np.sum(ev.real > NEUTRAL_TOL * np.abs(ev)))
+
+
+def _unstable(s: _Sample) -> bool:
+    """Some physical eigenvalue has Re p beyond the neutral band."""
+    ev = s.eigenvalues
+    return bool(np.any(ev.real > NEUTRAL_TOL * np.abs(ev))) if ev.size else False
+
+
+def _crossing(ev: _Evaluator, s: _Sample, k: int, speed: float, step: float = 0.0,
+              direction: str = "destabilising") -> Crossing:
+    p, d = complex(s.eigenvalues[k]), complex(s.derivatives[k])
+    label, gamma = ev.label(s.vectors[:, k])
+    hopf = p.imag != 0 and abs(p.imag) > NEUTRAL_TOL * abs(p)
+    p_c = complex(0.0, p.imag + d.imag * step) if hopf else 0j
+    return Crossing(speed=float(speed), eigenvalue=p_c, kind="hopf" if hopf else "divergence", direction=direction,
+                    frequency_hz=abs(p_c.imag) / (2 * math.pi), label=label, derivative=d, shape=gamma)
+
+
+def _crossing_at(ev: _Evaluator, s: _Sample) -> Crossing:
+    return _crossing(ev, s, int(np.argmax(s.eigenvalues.real)), s.speed)
+
+
+def _locate_max(ev: _Evaluator, a: _Sample, b: _Sample, tol: float) -> Crossing:
+    """The loss of stability inside [a.speed, b.speed]: a root of g(V) = max Re p over the
+    physical eigenvalues, where g(a) < 0 <= g(b).
+
+    Newton steps use the derivative of the eigenvalue that attains the maximum (near the root,
+    the crossing one), kept inside the bracket [lo, hi] with g(lo) < 0 <= g(hi) (bisection when a
+    step leaves it or does not shrink it enough).  A converged Newton step is accepted only when
+    g is checked to change sign across it within the tolerance (one eigenvalue-only analysis),
+    so the result is always within ``tol`` of a sign change of g: it needs no mode tracking.
+    """
+    lo, hi = a.speed, b.speed
+    kb = int(np.argmax(_margins(b.eigenvalues)))
+    # starting point: secant of g, improved by Newton from the unstable end
+    ga, gb = _max_real(a), float(_margins(b.eigenvalues)[kb])
+    v = lo + ga / (ga - gb) * (hi - lo)
+    db = float(b.derivatives[kb].real)
+    if db > 0 and math.isfinite(db):
+        v = max(v, hi - gb / db)
+    if not lo < v < hi:
+        v = 0.5 * (lo + hi)
+    best, kbest = b, kb       # the unstable end of the bracket and its most unstable eigenvalue
+    newton_step = None
+    for _ in range(MAX_ITER):
+        s = ev.sample(v)
+        margins = _margins(s.eigenvalues)
+        kmax = int(np.argmax(margins))
+        g = float(margins[kmax])
+        # the crossing eigenvalue: the most unstable one on the unstable side; on the stable side, the
+        # one whose eigenvector is most like that of the most unstable one at the unstable end (MAC)
+        if g >= 0:
+            k = kmax
+        else:
+            ref = best.vectors[:, kbest]
+            overlap = np.abs(ref.conj() @ s.vectors) ** 2 / (
+                np.sum(np.abs(s.vectors) ** 2, axis=0) * np.vdot(ref, ref).real)
+            k = int(np.argmax(overlap))
+        r, dr = float(margins[k]), float(s.derivatives[k].real)
+        if g <= 0:
+            lo = v
+        else:
+            hi, best, kbest = v, s, kmax
+        step = -r / dr if dr != 0 and math.isfinite(dr) else math.inf
+        inside = lo < v + step < hi or step == 0
+        if inside and abs(step) <= tol * v:
+            v_c = v + step
+            delta = 0.5 * tol * v_c
+            other = v_c + delta if g <= 0 else v_c - delta
+            g_other = ev.max_real(other)
+            if (g <= 0) != (g_other <= 0):      # g changes sign between v and other: done
+                return _crossing(ev, s, k, v_c, step)
+            if g_other <= 0:
+                lo = other
+            else:
+                hi = other
+        if hi - lo <= tol * hi:
+            return _crossing(ev, best, kbest, 0.5 * (lo + hi))
+        # Newton while it stays inside the bracket and its steps at least halve; else bisection
+        if inside and (newton_step is None or abs(step) <= 0.5 * abs(newton_step)):
+            v, newton_step = v + step, step
+        else:
+            v, newton_step = 0.5 * (lo + hi), None
     raise RequestError("the crossing could not be located (no convergence)")  # pragma: no cover
 
 
@@ -407,14 +516,14 @@ class CriticalSpeedSolver:
         form = formulate(assemble(model), method)
         self.formulation = deflate(form) if method == "nullspace" else form
 
-    def solve(self, vmin, vmax, tol: float = 1e-6, all_crossings: bool = False) -> "CriticalSpeed":
+    def solve(self, vmin, vmax, tol: float = 1e-6, all_crossings: bool = False, verify: int = 0) -> "CriticalSpeed":
         """The critical speed in [vmin, vmax] (m/s, or strings with units); see :func:`critical_speed`."""
-        return _solve(self.model, self.formulation, self.method, vmin, vmax, tol, all_crossings)
+        return _solve(self.model, self.formulation, self.method, vmin, vmax, tol, all_crossings, verify)
 
 
 def critical_speed(model: Model | str, vmin, vmax, tol: float = 1e-6,
                    method: str = "nullspace", all_crossings: bool = False, variant: str | None = None,
-                   overrides=()) -> CriticalSpeed:
+                   overrides=(), verify: int = 0) -> CriticalSpeed:
     """The lowest speed in [vmin, vmax] at which the motion loses stability.
 
     Parameters
@@ -430,6 +539,11 @@ def critical_speed(model: Model | str, vmin, vmax, tol: float = 1e-6,
     all_crossings : bool
         Locate every crossing in the range (a second mode, re-stabilisation),
         not only the first loss of stability.
+    verify : int
+        Also check max Re p on this many speeds (geometric grid, eigenvalues only, one
+        batched call) below the result, and restart from any instability found there: a
+        guard against windows of instability too narrow or shallow for the Hermite dip
+        test (they are rare; the command line uses 200).  Counted in ``evaluations``.
 
     Returns
     -------
@@ -442,10 +556,11 @@ def critical_speed(model: Model | str, vmin, vmax, tol: float = 1e-6,
     >>> round(r.critical_speed, 3)
     90.508
     """
-    return CriticalSpeedSolver(model, method, variant, overrides).solve(vmin, vmax, tol, all_crossings)
+    return CriticalSpeedSolver(model, method, variant, overrides).solve(vmin, vmax, tol, all_crossings, verify)
 
 
-def _solve(model: Model, form: Formulation, method: str, vmin, vmax, tol, all_crossings) -> CriticalSpeed:
+def _solve(model: Model, form: Formulation, method: str, vmin, vmax, tol, all_crossings,
+           verify: int = 0) -> CriticalSpeed:
     vmin, vmax = (_speed_arg(v, name) for v, name in ((vmin, "vmin"), (vmax, "vmax")))
     for name, v in (("vmin", vmin), ("vmax", vmax)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -454,7 +569,13 @@ def _solve(model: Model, form: Formulation, method: str, vmin, vmax, tol, all_cr
         raise RequestError(f"the speed range is empty: {vmin:g} m/s is not below {vmax:g} m/s")
     if not (0 < tol < 0.1):
         raise RequestError(f"the tolerance must be between 0 and 0.1, got {tol!r}")
+    from .formulation import MAX_SPEED, MIN_SPEED
+
+    if vmin < MIN_SPEED or vmax > MAX_SPEED:
+        raise RequestError(f"the speed range must lie within {MIN_SPEED:g} to {MAX_SPEED:g} m/s, "
+                           f"got {vmin:g} to {vmax:g}")
     ev = _Evaluator(form, model)
+    match_cache: dict = {}   # pairs of samples of this search (keyed by id: local, never stale)
     scan = [float(v) for v in _scan_speeds(vmin, vmax)]
     samples = [ev.sample(scan[0])]
     low = samples[0]
@@ -471,7 +592,7 @@ def _solve(model: Model, form: Formulation, method: str, vmin, vmax, tol, all_cr
             samples.append(ev.sample(scan[nxt]))   # the scan is evaluated lazily, upwards
             nxt += 1
         a, b = samples[i], samples[i + 1]
-        pairs = _match(a, b)
+        pairs = _match(a, b, match_cache)
         ea, eb = a.eigenvalues.tolist(), b.eigenvalues.tolist()
         da, db = a.derivatives.real.tolist(), b.derivatives.real.tolist()
         # 1. a dip of a mode stable at both ends: split the interval and look again
@@ -495,22 +616,84 @@ def _solve(model: Model, form: Formulation, method: str, vmin, vmax, tol, all_cr
             samples.insert(i + 1, ev.sample(split_at))
             splits += 1
             continue
-        # 2. sign changes: crossings
+        # 2. the loss of stability: max Re p over the physical eigenvalues changes sign (this needs no
+        #    tracking, so modes that pass each other in the complex plane cannot hide it)
         found = False
-        for ia, ib in pairs:
-            pa, pb = ea[ia], eb[ib]
-            if _neutral(pa) or _neutral(pb) or (pa.real < 0) == (pb.real < 0):
-                continue
-            if not all_crossings and pa.real >= 0:
-                continue   # re-stabilisation: only with all_crossings
-            crossings.append(_locate(ev, a, ia, b, ib, tol))
+        if _max_real(a) <= 0 < _max_real(b):
+            c = _locate_max(ev, a, b, tol)
+            # g may change sign more than once inside [a, b] (a crossing right above a, then another
+            # mode's): probe where each mode rising at a would cross by its linear prediction, and
+            # take the lowest sign change found
+            for _ in range(4):
+                m = _margins(a.eigenvalues)
+                d = a.derivatives.real
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    lin = np.where(d > 0, a.speed - m / d, np.inf)
+                cand = sorted(x for x in lin.tolist() if a.speed < x < 0.95 * c.speed)
+                lower = None
+                for x in cand[:3]:
+                    probe = min(x * (1 + 1e-3) + 1e-12, 0.5 * (x + c.speed))
+                    if ev.max_real(probe) > 0:
+                        lower = probe
+                        break
+                if lower is None:
+                    break
+                c = _locate_max(ev, a, ev.sample(lower), tol)
+            crossings.append(c)
             found = True
+        # 3. with all_crossings, every sign change of a tracked mode (re-stabilisation, second modes)
+        if all_crossings:
+            here = []
+            for ia, ib in pairs:
+                pa, pb = ea[ia], eb[ib]
+                if _neutral(pa) or _neutral(pb) or (pa.real < 0) == (pb.real < 0):
+                    continue
+                c = _locate(ev, a, ia, b, ib, tol)
+                if c is None or not a.speed <= c.speed <= b.speed:
+                    continue   # tracking lost the mode here
+                if not any(abs(c.speed - x.speed) <= 1e3 * tol * c.speed and c.direction == x.direction
+                           for x in crossings + here):
+                    here.append(c)
+            # the number of unstable eigenvalues must change by what was found; if not, tracking over
+            # this interval is not trustworthy: split it and look at both halves
+            change = _unstable_count(b) - _unstable_count(a)
+            net = sum(1 if c.direction == "destabilising" else -1 for c in here)
+            net += sum(1 for c in crossings if a.speed <= c.speed <= b.speed and c.direction == "destabilising"
+                       and c not in here)
+            if net != change and splits < 4 * MAX_SPLITS and (b.speed - a.speed) > MIN_SPLIT * b.speed:
+                crossings = [c for c in crossings if not a.speed <= c.speed <= b.speed]
+                samples.insert(i + 1, ev.sample(math.sqrt(a.speed * b.speed)))
+                splits += 1
+                continue
+            crossings += here
         if found and first_only:
             break
         i += 1
 
     crossings.sort(key=lambda c: c.speed)
-    _MATCH_CACHE.clear()
+    if verify and not unstable_low:
+        # an eigenvalue-only check on a dense grid below the result (one batched LAPACK call): a
+        # window of instability too narrow or too shallow for the Hermite dip test is found here
+        from .spectrum import physical_mask
+
+        for _ in range(8):
+            first = next((c for c in crossings if c.direction == "destabilising"), None)
+            top = first.speed if first else vmax
+            grid = np.geomspace(vmin, top, verify + 2)[1:-1]
+            w = form.eigenvalues(grid)
+            ev.count += len(grid)
+            mask = physical_mask(w, ev.cluster)
+            g = np.where(mask, _margins(w), -np.inf).max(axis=1)
+            hit = np.flatnonzero(g > 0)
+            if not hit.size:
+                break
+            j = int(hit[0])
+            a = ev.sample(float(grid[j - 1]) if j else vmin)
+            b = ev.sample(float(grid[j]))
+            if not _max_real(a) <= 0 < _max_real(b):
+                break
+            crossings.append(_locate_max(ev, a, b, tol))
+            crossings.sort(key=lambda c: c.speed)
     if unstable_low:
         status, critical = "unstable-at-low-end", None
     else:

@@ -441,3 +441,45 @@ def limit_table(lim) -> str:
             growth = math.log(f1 / f0) / math.log(k[-1] / k[-2])
             lines.append(f"  their median frequency {f1:.4g} Hz grows like stiffness^{growth:.3f} (sqrt: 0.5)")
     return "\n".join(lines)
+
+
+def study_table(st, output=None) -> str:
+    """Summary of a study: counts by status, quantiles, indices; the points when few."""
+    s = st.summary()
+    lo, hi = st.speed_range
+    lines = [f"{st.model_name}: {s['points']} points over {', '.join(st.names)}; critical speed searched in "
+             f"{lo * 3.6:.4g}-{hi * 3.6:.4g} km/h; {st.evaluated} computed" + (f", written to {output}" if output else "")]
+    lines.append("status: " + ", ".join(f"{k} {v}" for k, v in s["status"].items()))
+    c = s["critical_speed"]
+    if c["min"] is not None:
+        lines.append("critical speed (km/h): " + ", ".join(
+            f"{k} {v * 3.6:.2f}" for k, v in c.items() if v is not None))
+    if st.indices:
+        lines.append("")
+        rows = [(n, f"{st.indices['first_order'][n]:.3f}", f"{st.indices['total'][n]:.3f}") for n in st.names]
+        lines.append(_table(("parameter", "first-order S", "total S_T"), rows, ["<", ">", ">"]))
+    if len(st.records) <= 40:
+        lines.append("")
+        rows = []
+        for r in st.records:
+            rows.append([f"{r[n]:.6g}" for n in st.names] +
+                        ["" if r["critical_speed"] is None else f"{r['critical_speed'] * 3.6:.3f}",
+                         "" if r["frequency_hz"] is None else f"{r['frequency_hz']:.3f}", r["status"], r["label"]])
+        lines.append(_table(st.names + ["V_c (km/h)", "Hz", "status", "mode"], rows,
+                            [">"] * len(st.names) + [">", ">", "<", "<"]))
+    return "\n".join(lines)
+
+
+def sensitivity_table(res) -> str:
+    """Elasticities of the critical speed, ranked."""
+    lines = [f"{res.model.name}" + (f", variant {res.model.variant}" if res.model.variant else ""),
+             f"critical speed {res.critical_speed:.6g} m/s ({res.critical_speed * 3.6:.6g} km/h), {res.label}", ""]
+    rows = [(n, f"{res.values[n]:.6g}", f"{res.derivatives[n]:.6g}", f"{res.elasticities[n]:+.4f}")
+            for n in res.ranked()]
+    lines.append(_table(("parameter", "value (SI)", "dV_c/dθ (m/s per SI unit)", "elasticity"), rows,
+                        ["<", ">", ">", ">"]))
+    lines.append("")
+    lines.append("elasticity = (θ / V_c) dV_c/dθ: +1 means 1 % more θ gives 1 % more critical speed")
+    for n, why in res.skipped.items():
+        lines.append(f"skipped {n}: {why}")
+    return "\n".join(lines)

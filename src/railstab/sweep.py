@@ -29,12 +29,15 @@ from .errors import RequestError
 from .formulation import deflate, formulate
 from .labels import coordinate_scales, mode_label
 from .model import Model, load_model
-from .modes import normalise_shape
+from .modes import NEUTRAL_TOL, normalise_shape
 
 __all__ = ["Sweep", "sweep", "track"]
 
 #: Speeds decomposed per NumPy call (a progress-bar step).
 CHUNK = 128
+#: |Im p| <= REAL_TOL |p| is taken as a real eigenvalue (about 1000 sqrt(eps) below: the
+#: round-off splitting of a nearly repeated real eigenvalue).
+REAL_TOL = 1e-7
 
 
 def track(eigenvalues: np.ndarray, shapes: np.ndarray) -> np.ndarray:
@@ -119,9 +122,12 @@ class Sweep:
         re = self.eigenvalues.real
         for j in range(re.shape[1]):
             r = re[:, j]
+            band = NEUTRAL_TOL * np.abs(self.eigenvalues[:, j])
             for s in range(len(r) - 1):
                 a, b = r[s], r[s + 1]
-                if np.isfinite(a) and np.isfinite(b) and (a < 0) != (b < 0):
+                if not (np.isfinite(a) and np.isfinite(b)) or abs(a) <= band[s] or abs(b) <= band[s + 1]:
+                    continue   # an undamped mode whose Re p is round-off makes no crossing
+                if (a < 0) != (b < 0):
                     t = a / (a - b)
                     v = self.speeds[s] + t * (self.speeds[s + 1] - self.speeds[s])
                     p = self.eigenvalues[s, j] + t * (self.eigenvalues[s + 1, j] - self.eigenvalues[s, j])
@@ -296,6 +302,9 @@ def sweep(model: Model | str, speeds, method: str = "nullspace", variant: str | 
     for start in range(0, v.size, CHUNK):
         sl = slice(start, min(start + CHUNK, v.size))
         w, vec = np.linalg.eig(form.state_matrices(v[sl]))
+        # a nearly repeated real eigenvalue comes out of LAPACK as two reals or as a pair with a
+        # round-off imaginary part, at random: call such imaginary parts zero so tracks keep their modes
+        w = np.where(np.abs(w.imag) <= REAL_TOL * np.abs(w), w.real + 0j, w)
         order = np.argsort(np.abs(w), axis=-1, kind="stable")[:, cluster:]
         evs[sl] = np.take_along_axis(w, order, axis=-1)
         shapes[sl] = form.shapes_of(np.take_along_axis(vec, order[:, None, :], axis=-1))
@@ -306,13 +315,8 @@ def sweep(model: Model | str, speeds, method: str = "nullspace", variant: str | 
     shapes = np.take_along_axis(shapes, order[:, None, :], axis=-1)
     # keep the tracks with Im >= 0 somewhere; mask their conjugate stretches
     keep = [j for j in range(n_phys) if np.any(evs[:, j].imag >= 0)]
-    mirrored = []
-    for j in keep:
-        # a real-eigenvalue track and a conjugate track may both be kept; drop a track that is
-        # the exact mirror of another kept one
-        mirrored.append(j)
-    evs = evs[:, mirrored]
-    shapes = shapes[:, :, mirrored]
+    evs = evs[:, keep]
+    shapes = shapes[:, :, keep]
     evs = np.where(evs.imag >= 0, evs, np.nan + 1j * np.nan)
     # number modes by their frequency at the first speed, then by damping
     first = evs[0]

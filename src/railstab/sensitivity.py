@@ -1,0 +1,144 @@
+"""Sensitivity of the critical speed to every numeric parameter, by implicit differentiation.
+
+At the critical speed V_c the crossing eigenvalue has Re p(V_c, theta) = 0.  Differentiating,
+
+    dV_c/dtheta = - Re(dp/dtheta) / Re(dp/dV),
+    dp/dtheta = w^H (dA/dtheta) v / (w^H v),     dp/dV = w^H A'(V) v / (w^H v),
+
+with v, w the right and left eigenvectors of the projector's state matrix A (whose
+coordinates q do not depend on the parameters) and dA/dtheta = dA0/dtheta + dA1/dtheta / V_c
+by central differences of the assembled matrices (relative step :data:`STEP`; A is
+smooth in every parameter).  Elasticities theta / V_c dV_c/dtheta are reported, ranked.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .assembly import assemble
+from .critical import critical_speed
+from .eigen import eig_lr
+from .errors import RailstabError, RequestError
+from .formulation import formulate
+from .model import Model, load_model
+
+__all__ = ["Sensitivity", "sensitivity", "numeric_parameters", "STEP"]
+
+#: Relative step of the central differences of A with respect to a parameter.
+STEP = 1e-5
+
+
+def numeric_parameters(model: Model) -> dict[str, float]:
+    """The model's named parameters that hold a number (SI) or a quantity with units."""
+    from .units import parse_quantity
+
+    out = {}
+    for name, raw in model.parameters.items():
+        v = raw
+        seen = set()
+        while isinstance(v, str) and v.strip() in model.parameters and v.strip() not in seen:
+            seen.add(v.strip())
+            v = model.parameters[v.strip()]
+        if isinstance(v, bool):
+            continue
+        if isinstance(v, (int, float)):
+            out[name] = float(v)
+        elif isinstance(v, str):
+            try:
+                out[name] = parse_quantity(v.strip())[0]
+            except ValueError:
+                continue
+    return {k: v for k, v in out.items() if math.isfinite(v)}
+
+
+@dataclass
+class Sensitivity:
+    """Derivatives of the critical speed (m/s per SI unit) and elasticities, ranked by |elasticity|."""
+
+    model: Model
+    critical_speed: float
+    label: str
+    derivatives: dict[str, float]
+    elasticities: dict[str, float]
+    values: dict[str, float]
+    skipped: dict[str, str]
+
+    def ranked(self) -> list[str]:
+        return sorted(self.elasticities, key=lambda k: -abs(self.elasticities[k]))
+
+    def to_dict(self) -> dict:
+        return {"model": self.model.name, "variant": self.model.variant, "critical_speed": self.critical_speed,
+                "label": self.label,
+                "parameters": [{"name": k, "value": self.values[k], "derivative": self.derivatives[k],
+                                "elasticity": self.elasticities[k]} for k in self.ranked()],
+                "skipped": self.skipped}
+
+    def plot(self, ax=None, count: int = 15):
+        """A tornado chart of the elasticities."""
+        import matplotlib.pyplot as plt
+
+        names = self.ranked()[:count][::-1]
+        vals = [self.elasticities[n] for n in names]
+        if ax is None:
+            _, ax = plt.subplots(figsize=(7, 0.4 * len(names) + 1.5))
+        ax.barh(names, vals, color=["C3" if v < 0 else "C0" for v in vals])
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.set_xlabel("elasticity  (θ / V_c) dV_c/dθ")
+        ax.set_title(f"{self.model.name}: V_c = {self.critical_speed * 3.6:.1f} km/h", fontsize=10)
+        return ax
+
+
+def _state(model: Model):
+    f = formulate(assemble(model), "projector")
+    return f.constant, f.inverse_speed
+
+
+def sensitivity(model: Model | str, vmin, vmax, parameters=None, variant=None, overrides=()) -> Sensitivity:
+    """Derivative of the critical speed with respect to each parameter (implicit differentiation).
+
+    Parameters
+    ----------
+    model : Model or str
+    vmin, vmax : float or str
+        Range of the critical-speed search.
+    parameters : list of str, optional
+        Named parameters (default: every numeric one).
+    """
+    if not isinstance(model, Model):
+        model = load_model(model, variant=variant, overrides=overrides)
+    crit = critical_speed(model, vmin, vmax)
+    if crit.critical is None:
+        raise RequestError(f"no critical speed in the range ({crit.status}): nothing to differentiate")
+    vc = crit.critical.speed
+    a0, a1 = _state(model)
+    w, vr, vl = eig_lr(a0 + a1 / vc)
+    target = 1j * crit.critical.eigenvalue.imag
+    k = int(np.argmin(np.abs(w - target)))
+    v, u = vr[:, k], vl[:, k]
+    den = np.vdot(u, v)
+    dpdv = np.vdot(u, (-a1 / vc ** 2) @ v) / den
+    values = numeric_parameters(model)
+    names = list(parameters) if parameters else list(values)
+    derivs, elas, skipped = {}, {}, {}
+    for name in names:
+        if name not in values:
+            raise RequestError(f"{name!r} is not a numeric parameter of the model; "
+                               f"numeric ones: {', '.join(values) or 'none'}")
+        theta = values[name]
+        h = STEP * abs(theta) if theta != 0 else STEP
+        try:
+            plus = _state(model.with_overrides([(name, theta + h)]))
+            minus = _state(model.with_overrides([(name, theta - h)]))
+        except RailstabError as exc:
+            skipped[name] = str(exc)
+            continue
+        da = ((plus[0] - minus[0]) + (plus[1] - minus[1]) / vc) / (2 * h)
+        dpdt = np.vdot(u, da @ v) / den
+        d = -dpdt.real / dpdv.real
+        derivs[name] = float(d)
+        elas[name] = float(d * theta / vc)
+    return Sensitivity(model=model, critical_speed=vc, label=crit.critical.label, derivatives=derivs,
+                       elasticities=elas, values={k: values[k] for k in derivs}, skipped=skipped)

@@ -1,0 +1,551 @@
+"""Design studies: critical speeds over parameter grids and samples, resumable, in parallel.
+
+A study is a list of points, each a set of parameter values (named parameters or key
+paths, as with ``--set``); at every point the model is rebuilt with those values and its
+critical speed is searched in a speed range.  Points are processed in chunks, in
+process or on a local process pool (or a Dask cluster); each finished chunk is appended
+to the output CSV in point order, flushed and synced, so a study killed at any moment
+keeps every chunk written and ``resume=True`` completes it without recomputing them.
+One bad point (unstable at the low end, a singular sample) is recorded with its status
+and never stops the study.
+
+Points are generated before any work starts, from the seed, so the same seed gives the
+same points and the same file whatever the number of workers.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ModelError, RailstabError, RequestError
+
+__all__ = ["Axis", "Distribution", "Study", "grid_points", "sample_points", "run_study", "parse_vary",
+           "parse_sample", "evaluate_points", "RESULT_COLUMNS"]
+
+RESULT_COLUMNS = ["critical_speed", "frequency_hz", "label", "status", "point"]
+
+
+# ----------------------------------------------------------------------------- specifications
+@dataclass
+class Axis:
+    """A grid axis: ``name`` (a parameter or key path) and its values (SI)."""
+
+    name: str
+    values: np.ndarray
+
+
+@dataclass
+class Distribution:
+    """A sampled parameter: ``uniform(a, b)``, ``normal(mu, sigma)`` or ``loguniform(a, b)`` (SI)."""
+
+    name: str
+    kind: str
+    a: float
+    b: float
+
+    def ppf(self, u: np.ndarray) -> np.ndarray:
+        """Map points of the unit interval to the distribution (inverse CDF)."""
+        if self.kind == "uniform":
+            return self.a + u * (self.b - self.a)
+        if self.kind == "loguniform":
+            return self.a * (self.b / self.a) ** u
+        from scipy.stats import norm
+
+        return norm.ppf(u, loc=self.a, scale=self.b)
+
+    def scipy(self):
+        from scipy import stats
+
+        if self.kind == "uniform":
+            return stats.uniform(loc=self.a, scale=self.b - self.a)
+        if self.kind == "loguniform":
+            return stats.loguniform(self.a, self.b)
+        return stats.norm(loc=self.a, scale=self.b)
+
+
+def _number(text: str, where: str) -> float:
+    from .units import parse_quantity
+
+    t = text.strip()
+    try:
+        return float(t)
+    except ValueError:
+        pass
+    try:
+        value, _ = parse_quantity(t)
+    except ValueError as exc:
+        raise RequestError(f"{where}: expected a number (SI) or a number with units, got {t!r} ({exc})") from None
+    return value
+
+
+def parse_vary(text: str) -> Axis:
+    """``NAME=START:STOP:N[:log]`` -> :class:`Axis`."""
+    if "=" not in text:
+        raise RequestError(f"--vary: expected NAME=START:STOP:N[:log], got {text!r}")
+    name, spec = (s.strip() for s in text.split("=", 1))
+    parts = spec.split(":")
+    if len(parts) not in (3, 4) or (len(parts) == 4 and parts[3].strip() not in ("log", "lin")):
+        raise RequestError(f"--vary {name}: expected START:STOP:N[:log], got {spec!r}")
+    start, stop = _number(parts[0], f"--vary {name}"), _number(parts[1], f"--vary {name}")
+    try:
+        n = int(parts[2])
+    except ValueError:
+        raise RequestError(f"--vary {name}: N must be an integer, got {parts[2]!r}") from None
+    if n < 1:
+        raise RequestError(f"--vary {name}: N must be at least 1, got {n}")
+    if len(parts) == 4 and parts[3].strip() == "log":
+        if not (start > 0 and stop > 0):
+            raise RequestError(f"--vary {name}: a log axis needs positive ends")
+        values = np.geomspace(start, stop, n)
+    else:
+        values = np.linspace(start, stop, n)
+    return Axis(name, values)
+
+
+_SAMPLE_RE = re.compile(r"^\s*([^~\s]+)\s*~\s*(uniform|normal|loguniform)\s*\((.*),(.*)\)\s*$")
+
+
+def parse_sample(text: str) -> Distribution:
+    """``NAME~uniform(a,b)``, ``NAME~normal(mu,sigma)`` or ``NAME~loguniform(a,b)`` -> :class:`Distribution`."""
+    m = _SAMPLE_RE.match(text)
+    if not m:
+        raise RequestError(f"--sample: expected NAME~uniform(a,b), NAME~normal(mu,sigma) or "
+                           f"NAME~loguniform(a,b), got {text!r}")
+    name, kind = m.group(1), m.group(2)
+    a, b = _number(m.group(3), f"--sample {name}"), _number(m.group(4), f"--sample {name}")
+    if kind in ("uniform", "loguniform") and not a < b:
+        raise RequestError(f"--sample {name}: expected a < b, got {a:g}, {b:g}")
+    if kind == "loguniform" and not a > 0:
+        raise RequestError(f"--sample {name}: loguniform needs a > 0")
+    if kind == "normal" and not b > 0:
+        raise RequestError(f"--sample {name}: sigma must be positive, got {b:g}")
+    return Distribution(name, kind, a, b)
+
+
+def grid_points(axes: list[Axis]) -> np.ndarray:
+    """The full grid, shape (points, len(axes)); the last axis varies fastest."""
+    mesh = np.meshgrid(*[a.values for a in axes], indexing="ij")
+    return np.stack([m.ravel() for m in mesh], axis=1)
+
+
+def sample_points(dists: list[Distribution], n: int, design: str = "sobol", seed: int | None = 0) -> np.ndarray:
+    """n points from the distributions by a Sobol' (scrambled), Latin hypercube or random design."""
+    import warnings
+
+    from scipy.stats import qmc
+
+    d = len(dists)
+    if n < 1:
+        raise RequestError(f"--samples: expected at least 1, got {n}")
+    if design == "sobol":
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")   # scipy warns when n is not a power of 2
+            u = qmc.Sobol(d, scramble=True, seed=seed).random(n)
+    elif design == "lhs":
+        u = qmc.LatinHypercube(d, seed=seed).random(n)
+    elif design == "random":
+        u = np.random.default_rng(seed).random((n, d))
+    else:
+        raise RequestError(f"--design: expected sobol, lhs or random, got {design!r}")
+    u = np.clip(u, 1e-12, 1 - 1e-12)
+    return np.stack([dist.ppf(u[:, k]) for k, dist in enumerate(dists)], axis=1)
+
+
+# ----------------------------------------------------------------------------- evaluation
+_BASE_CACHE: dict = {}
+
+
+def _base(source, variant, overrides):
+    from .model import load_model
+
+    key = (str(source), variant, tuple((k, repr(v)) for k, v in overrides))
+    if key not in _BASE_CACHE:
+        _BASE_CACHE.clear()
+        _BASE_CACHE[key] = load_model(source, variant=variant, overrides=list(overrides))
+    return _BASE_CACHE[key]
+
+
+def evaluate_points(source, variant, overrides, names, points, vmin, vmax, tol=1e-6, first_index=0):
+    """Critical speeds at the given points (a picklable function: it runs in workers).
+
+    Returns
+    -------
+    list of dict
+        One record per point: the parameter values, critical_speed (m/s or None),
+        frequency_hz, label, status, point (its index in the study).
+    """
+    import warnings
+
+    from .critical import CriticalSpeedSolver
+
+    base = _base(source, variant, overrides)
+    out = []
+    for k, values in enumerate(points):
+        rec = {name: float(v) for name, v in zip(names, values)}
+        rec.update({"critical_speed": None, "frequency_hz": None, "label": "", "status": "", "point": first_index + k})
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                model = base.with_overrides([(n, float(v)) for n, v in zip(names, values)])
+                res = CriticalSpeedSolver(model).solve(vmin, vmax, tol=tol)
+            rec["status"] = "ok" if res.status == "ok" else res.status
+            if res.critical is not None:
+                rec.update(critical_speed=res.critical.speed, frequency_hz=res.critical.frequency_hz,
+                           label=res.critical.label)
+            elif res.unstable_at_low_end:
+                p, label = max(res.unstable_at_low_end, key=lambda t: t[0].real)
+                rec.update(frequency_hz=abs(p.imag) / (2 * math.pi), label=label)
+        except RailstabError as exc:
+            rec["status"] = f"error: {exc}"
+        except Exception as exc:  # noqa: BLE001 - one bad point never stops a study
+            rec["status"] = f"error: internal: {type(exc).__name__}: {exc}"
+        out.append(rec)
+    return out
+
+
+def _row(rec, names):
+    def num(x):
+        return "" if x is None else repr(float(x))
+    return [num(rec[n]) for n in names] + [num(rec["critical_speed"]), num(rec["frequency_hz"]), rec["label"],
+                                           rec["status"], str(rec["point"])]
+
+
+def _read_done(path: Path, header: list[str]) -> dict[int, dict]:
+    """Records already in an output file; a torn last line (a kill mid-write) is cut off."""
+    raw = path.read_bytes()
+    if raw and not raw.endswith(b"\n"):
+        cut = raw.rfind(b"\n") + 1
+        with open(path, "r+b") as fh:
+            fh.truncate(cut)
+        raw = raw[:cut]
+    text = raw.decode("utf-8")
+    if not text.strip():
+        return {}
+    rows = list(csv.reader(io.StringIO(text)))
+    if rows[0] != header:
+        raise RequestError(f"--resume: {path} has the columns {rows[0]}, this study writes {header}")
+    done = {}
+    names = header[:-len(RESULT_COLUMNS)]
+    for r in rows[1:]:
+        if len(r) != len(header):
+            continue
+        rec = {n: float(v) for n, v in zip(names, r)}
+        rec.update(critical_speed=float(r[-5]) if r[-5] else None, frequency_hz=float(r[-4]) if r[-4] else None,
+                   label=r[-3], status=r[-2], point=int(r[-1]))
+        done[rec["point"]] = rec
+    return done
+
+
+@dataclass
+class Study:
+    """Result of :func:`run_study`: parameter values and critical speeds at every point.
+
+    Attributes
+    ----------
+    names : list of str
+    points : ndarray (P, d)
+    records : list of dict
+        In point order.
+    axes : list of Axis or None
+        For grid studies.
+    speed_range : (float, float)
+    """
+
+    names: list[str]
+    points: np.ndarray
+    records: list[dict]
+    speed_range: tuple[float, float]
+    axes: list | None = None
+    distributions: list | None = None
+    model_name: str = ""
+    operating_speed: float | None = None
+    evaluated: int = 0
+    indices: dict | None = field(default=None)
+
+    @property
+    def critical_speeds(self) -> np.ndarray:
+        """m/s; NaN where there is none (stable in range, unstable at the low end, error)."""
+        return np.array([np.nan if r["critical_speed"] is None else r["critical_speed"] for r in self.records])
+
+    @property
+    def statuses(self) -> list[str]:
+        return [r["status"] for r in self.records]
+
+    def censored_speeds(self) -> np.ndarray:
+        """Critical speeds with 'stable-in-range' as VMAX and 'unstable-at-low-end' as VMIN (m/s)."""
+        vc = self.critical_speeds.copy()
+        for i, s in enumerate(self.statuses):
+            if s == "stable-in-range":
+                vc[i] = self.speed_range[1]
+            elif s == "unstable-at-low-end":
+                vc[i] = self.speed_range[0]
+        return vc
+
+    def summary(self) -> dict:
+        vc = self.critical_speeds
+        ok = vc[np.isfinite(vc)]
+        counts = {}
+        for s in self.statuses:
+            key = "error" if s.startswith("error") else s
+            counts[key] = counts.get(key, 0) + 1
+        q = {f"q{int(p * 100):02d}": float(np.quantile(ok, p)) for p in (0.05, 0.25, 0.5, 0.75, 0.95)} if ok.size else {}
+        return {"points": len(self.records), "status": counts,
+                "critical_speed": {"min": float(ok.min()) if ok.size else None,
+                                   "max": float(ok.max()) if ok.size else None,
+                                   "mean": float(ok.mean()) if ok.size else None, **q}}
+
+    def plot(self, fig=None):
+        """V_c against one parameter; a contour map over two (operating speed marked); histogram and CDF."""
+        import matplotlib.pyplot as plt
+
+        vc = self.critical_speeds * 3.6
+        if self.axes and len(self.axes) == 1:
+            fig = fig or plt.figure(figsize=(7, 4.5))
+            ax = fig.add_subplot()
+            ax.plot(self.axes[0].values, vc, "o-")
+            ax.set_xlabel(self.names[0])
+            ax.set_ylabel("critical speed (km/h)")
+            if self.operating_speed:
+                ax.axhline(self.operating_speed * 3.6, color="C3", ls="--", label="operating speed")
+                ax.legend()
+        elif self.axes and len(self.axes) == 2:
+            fig = fig or plt.figure(figsize=(7, 5.5))
+            ax = fig.add_subplot()
+            a0, a1 = self.axes
+            z = vc.reshape(len(a0.values), len(a1.values))
+            cs = ax.contourf(a1.values, a0.values, z, levels=15, cmap="viridis")
+            fig.colorbar(cs, ax=ax, label="critical speed (km/h)")
+            if self.operating_speed and np.nanmin(z) < self.operating_speed * 3.6 < np.nanmax(z):
+                c = ax.contour(a1.values, a0.values, z, levels=[self.operating_speed * 3.6], colors="C3",
+                               linewidths=2)
+                ax.clabel(c, fmt=lambda v: f"operating {v:.0f} km/h")
+            ax.set_xlabel(a1.name)
+            ax.set_ylabel(a0.name)
+        else:
+            fig = fig or plt.figure(figsize=(11, 4.5))
+            ax1, ax2 = fig.subplots(1, 2)
+            ok = vc[np.isfinite(vc)]
+            ax1.hist(ok, bins=max(10, int(np.sqrt(max(ok.size, 1)))), color="C0", alpha=0.8)
+            ax1.set_xlabel("critical speed (km/h)")
+            ax1.set_ylabel("points")
+            xs = np.sort(ok)
+            ax2.plot(xs, np.arange(1, xs.size + 1) / max(xs.size, 1), color="C0")
+            ax2.set_xlabel("critical speed (km/h)")
+            ax2.set_ylabel("cumulative probability")
+            if self.operating_speed:
+                for a in (ax1, ax2):
+                    a.axvline(self.operating_speed * 3.6, color="C3", ls="--")
+        fig.suptitle(f"{self.model_name}: critical speed over {', '.join(self.names)}")
+        return fig
+
+
+def _executor(workers: int, scheduler: str | None):
+    """(submit(fn, *args) -> future, as_completed, close) for in-process, process-pool or Dask execution."""
+    if scheduler:
+        try:
+            from distributed import Client, as_completed
+        except ImportError:
+            raise RequestError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from None
+        try:
+            client = Client(scheduler, timeout=20)
+        except (OSError, TimeoutError) as exc:
+            raise RequestError(f"--scheduler: cannot reach {scheduler}: {exc}") from None
+        return client.submit, as_completed, client.close
+    if workers <= 1:
+        from concurrent.futures import Future
+
+        def submit(fn, *args):
+            f = Future()
+            try:
+                f.set_result(fn(*args))
+            except BaseException as exc:  # noqa: BLE001
+                f.set_exception(exc)
+            return f
+        return submit, lambda fs: list(fs), lambda: None
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    # workers start fresh ("spawn") with single-threaded BLAS: two busy processes on two cores
+    # must not each spin up BLAS threads
+    old = {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    for k in old:
+        os.environ[k] = "1"
+    try:
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return pool.submit, as_completed, lambda: pool.shutdown(cancel_futures=True)
+
+
+def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: float, *, variant=None,
+              overrides=(), tol: float = 1e-6, output: str | Path | None = None, resume: bool = False,
+              workers: int | None = None, scheduler: str | None = None, chunk: int = 64, progress=None,
+              axes=None, distributions=None) -> Study:
+    """Critical speeds at every point of a study, in chunks, appended to ``output`` as they finish.
+
+    Parameters
+    ----------
+    source : str or path
+        Model file or bundled model name (workers load it themselves).
+    names : list of str
+        Parameters or key paths, one per column of ``points``.
+    points : ndarray (P, d)
+        SI values.
+    vmin, vmax : float
+        Speed range, m/s.
+    output : path, optional
+        CSV file: the parameters, then critical_speed, frequency_hz, label, status, point.
+    resume : bool
+        Keep the points already in ``output`` and compute only the others.
+    workers : int, optional
+        Local processes (default: 1 for small studies, else the number of cores).
+    scheduler : str, optional
+        Address of a Dask distributed scheduler (``tcp://host:port``).
+    progress : callable, optional
+        ``progress(done, total)``.
+    """
+    from .model import load_model
+
+    points = np.atleast_2d(np.asarray(points, dtype=float))
+    if points.shape[1] != len(names):
+        raise RequestError("each point needs one value per parameter")
+    base = load_model(source, variant=variant, overrides=list(overrides))   # validates the base model early
+    _check_names(base, names)
+    header = list(names) + RESULT_COLUMNS
+    done: dict[int, dict] = {}
+    out_path = Path(output) if output else None
+    if out_path is not None:
+        if out_path.suffix.lower() != ".csv":
+            raise RequestError(f"--output: expected a .csv file, got {str(out_path)!r}")
+        if resume and out_path.exists():
+            done = _read_done(out_path, header)
+        elif out_path.exists() and not resume:
+            out_path.unlink()
+    todo = [i for i in range(points.shape[0]) if i not in done]
+    chunks = [todo[i:i + chunk] for i in range(0, len(todo), chunk)]
+    if workers is None:
+        workers = 1 if len(todo) <= 4 * chunk else (os.cpu_count() or 1)
+    fh = None
+    if out_path is not None:
+        new = not out_path.exists() or out_path.stat().st_size == 0
+        fh = open(out_path, "a", newline="", encoding="utf-8")
+        writer = csv.writer(fh, lineterminator="\n")
+        if new:
+            writer.writerow(header)
+            fh.flush()
+    results: dict[int, dict] = dict(done)
+    submit, as_completed, close = _executor(workers, scheduler)
+    src = str(source)
+    try:
+        futures = {}
+        for c in chunks:
+            # a chunk is a run of consecutive indices, or a scattered set on resume
+            fut = submit(_evaluate_indexed, src, variant, list(overrides), list(names), points[c].tolist(),
+                         list(c), vmin, vmax, tol)
+            futures[fut] = c
+        finished = 0
+        pending: dict[int, list] = {}
+        next_chunk = 0
+        order = {tuple(c): k for k, c in enumerate(chunks)}
+        for fut in as_completed(list(futures)):
+            recs = fut.result()
+            c = futures[fut]
+            pending[order[tuple(c)]] = recs
+            # write the chunks in study order, as soon as all before them are written
+            while next_chunk in pending:
+                for rec in pending.pop(next_chunk):
+                    results[rec["point"]] = rec
+                    if fh is not None:
+                        writer.writerow(_row(rec, names))
+                if fh is not None:
+                    fh.flush()
+                    os.fsync(fh.fileno())
+                next_chunk += 1
+            finished += len(c)
+            if progress is not None:
+                progress(len(done) + finished, points.shape[0])
+    finally:
+        close()
+        if fh is not None:
+            fh.close()
+    records = [results[i] for i in range(points.shape[0])]
+    return Study(names=list(names), points=points, records=records, speed_range=(vmin, vmax), axes=axes,
+                 distributions=distributions, model_name=base.name, operating_speed=base.speed,
+                 evaluated=len(todo))
+
+
+def _check_names(base, names) -> None:
+    """Every name must be a parameter or a key path of the model (a bad value is a point's error,
+    a bad name is the request's)."""
+    import copy
+
+    from .model import _apply_override
+
+    for n in names:
+        _apply_override(copy.deepcopy(base.raw), n, 0.0, "--vary/--sample")
+
+
+def _evaluate_indexed(source, variant, overrides, names, values, indices, vmin, vmax, tol):
+    recs = evaluate_points(source, variant, overrides, names, values, vmin, vmax, tol)
+    for rec, i in zip(recs, indices):
+        rec["point"] = i
+    return recs
+
+
+def sobol_analysis(source, dists: list[Distribution], n: int, vmin: float, vmax: float, *, seed=0, **kw):
+    """First-order and total Sobol' indices of the critical speed (scipy.stats.sobol_indices,
+    Saltelli 2010 / Jansen estimators; n(d + 2) evaluations, n a power of 2).
+
+    'stable-in-range' counts as VMAX and 'unstable-at-low-end' as VMIN (censored critical speed).
+
+    Returns
+    -------
+    (dict, Study)
+        {"first_order": {name: S_i}, "total": {name: S_Ti}} and the study of all evaluated points.
+    """
+    from scipy.stats import sobol_indices
+
+    if n < 2 or n & (n - 1):
+        raise RequestError(f"--samples for Sobol' indices must be a power of 2, got {n}")
+    names = [d.name for d in dists]
+    output = kw.pop("output", None)
+    kw.pop("resume", None)
+    parts = []
+
+    def func(x):   # x: (d, m); scipy calls it for A, B and the AB_i
+        st = run_study(source, names, x.T, vmin, vmax, **kw)
+        parts.append(st)
+        return st.censored_speeds()[None, :]
+
+    res = sobol_indices(func=func, n=n, dists=[d.scipy() for d in dists], random_state=seed)
+    first = np.atleast_1d(np.asarray(res.first_order)).ravel()
+    total = np.atleast_1d(np.asarray(res.total_order)).ravel()
+    indices = {"first_order": dict(zip(names, map(float, first))), "total": dict(zip(names, map(float, total)))}
+    records, offset = [], 0
+    for st in parts:
+        for rec in st.records:
+            records.append({**rec, "point": rec["point"] + offset})
+        offset += len(st.records)
+    points = np.vstack([st.points for st in parts])
+    study = Study(names=names, points=points, records=records, speed_range=(vmin, vmax), distributions=dists,
+                  model_name=parts[0].model_name, operating_speed=parts[0].operating_speed,
+                  evaluated=sum(st.evaluated for st in parts), indices=indices)
+    if output:   # written at the end: the Sobol' estimators need every point anyway
+        with open(output, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh, lineterminator="\n")
+            w.writerow(list(names) + RESULT_COLUMNS)
+            for rec in records:
+                w.writerow(_row(rec, names))
+    return indices, study

@@ -1,0 +1,210 @@
+"""Design studies: grids, samples, determinism, bad points, resume after SIGKILL, Dask, sensitivity."""
+
+import csv
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from railstab import load_model
+from railstab.critical import critical_speed
+from railstab.sensitivity import sensitivity
+from railstab.study import (grid_points, parse_sample, parse_vary, run_study, sample_points,
+                            sobol_analysis)
+
+
+def rows_of(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_grid_matches_single_critical_speeds(tmp_path):
+    axis = parse_vary("conicity=0.1:0.3:3")
+    st = run_study("cooperrider", [axis.name], grid_points([axis]), 10 / 3.6, 500 / 3.6, axes=[axis],
+                   output=tmp_path / "g.csv")
+    m = load_model("cooperrider")
+    for lam, vc in zip(axis.values, st.critical_speeds):
+        ref = critical_speed(m.with_overrides([("conicity", lam)]), 10 / 3.6, 500 / 3.6).critical_speed
+        assert vc == pytest.approx(ref, rel=1e-9)
+    rows = rows_of(tmp_path / "g.csv")
+    assert list(rows[0]) == ["conicity", "critical_speed", "frequency_hz", "label", "status", "point"]
+    assert [r["status"] for r in rows] == ["ok"] * 3
+
+
+def test_parse_specs_with_units():
+    a = parse_vary("k1=1 MN/m:3 MN/m:3:log")
+    assert a.values == pytest.approx([1e6, np.sqrt(3) * 1e6, 3e6])
+    d = parse_sample("k1~normal(1.8 MN/m, 100 kN/m)")
+    assert (d.kind, d.a, d.b) == ("normal", 1.8e6, 1e5)
+    from railstab import RequestError
+
+    for bad in ("k1", "k1=1:2", "k1=1:2:x", "k1=-1:2:3:log"):
+        with pytest.raises(RequestError):
+            parse_vary(bad)
+    for bad in ("k1~beta(1,2)", "k1~uniform(3,1)", "k1~normal(1,-1)"):
+        with pytest.raises(RequestError):
+            parse_sample(bad)
+
+
+def test_bad_points_are_recorded_and_do_not_stop_the_study(tmp_path):
+    # a negative conicity is a model error at that point; a very low conicity is stable in range;
+    # a range starting inside the unstable window is unstable at the low end
+    st = run_study("cooperrider", ["conicity"], np.array([[-0.1], [0.001], [0.15]]), 10 / 3.6, 80.0)
+    assert st.statuses[0].startswith("error: ") and "conicity" in st.statuses[0]
+    assert st.statuses[1] == "stable-in-range"
+    assert st.statuses[2] == "ok"
+    st = run_study("cooperrider", ["conicity"], np.array([[0.15]]), 70.0, 80.0)
+    assert st.statuses == ["unstable-at-low-end"]
+
+
+def test_same_seed_same_points_and_file_whatever_the_workers(tmp_path):
+    dists = [parse_sample("conicity~uniform(0.1,0.3)"), parse_sample("k1~normal(1.823e6,1e5)")]
+    pts = sample_points(dists, 40, "sobol", seed=7)
+    assert np.array_equal(pts, sample_points(dists, 40, "sobol", seed=7))
+    assert not np.array_equal(pts, sample_points(dists, 40, "sobol", seed=8))
+    a = run_study("cooperrider", ["conicity", "k1"], pts, 3.0, 140.0, output=tmp_path / "a.csv", workers=1, chunk=7)
+    b = run_study("cooperrider", ["conicity", "k1"], pts, 3.0, 140.0, output=tmp_path / "b.csv", workers=2, chunk=7)
+    assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()
+    assert np.array_equal(a.critical_speeds, b.critical_speeds, equal_nan=True)
+    for design in ("lhs", "random"):
+        p = sample_points(dists, 16, design, seed=1)
+        assert p.shape == (16, 2) and np.all((p[:, 0] >= 0.1) & (p[:, 0] <= 0.3))
+
+
+def test_sigkill_midway_loses_nothing_and_resume_completes(tmp_path):
+    out = tmp_path / "study.csv"
+    cmd = [sys.executable, "-m", "railstab", "study", "cooperrider", "--vary", "conicity=0.1:0.3:600",
+           "--range", "10:140", "--output", str(out), "--chunk", "4", "--workers", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        if out.exists() and out.read_text().count("\n") >= 41:
+            break
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    partial = rows_of(out)
+    assert 40 <= len(partial) < 600          # killed midway, with finished chunks on disk
+    assert all(r["status"] == "ok" for r in partial)
+    done_before = {r["point"]: r for r in partial}
+    code = subprocess.run(cmd + ["--resume"], capture_output=True, text=True)
+    assert code.returncode == 0, code.stderr
+    assert f"{600 - len(partial)} computed" in code.stdout
+    final = rows_of(out)
+    assert sorted(int(r["point"]) for r in final) == list(range(600))
+    for r in final:
+        if r["point"] in done_before:
+            assert r == done_before[r["point"]]   # finished points were not recomputed or changed
+    fresh = tmp_path / "fresh.csv"
+    subprocess.run([c if c != str(out) else str(fresh) for c in cmd], check=True, capture_output=True)
+    assert sorted(map(tuple, (r.values() for r in rows_of(fresh)))) == sorted(map(tuple, (r.values() for r in final)))
+
+
+def test_resume_cuts_a_torn_last_line(tmp_path):
+    out = tmp_path / "s.csv"
+    axis = parse_vary("conicity=0.1:0.3:6")
+    run_study("cooperrider", ["conicity"], grid_points([axis]), 3.0, 140.0, output=out, chunk=2)
+    text = out.read_text()
+    lines = text.splitlines(keepends=True)
+    out.write_text("".join(lines[:4]) + lines[4][:10])      # a row cut in the middle
+    st = run_study("cooperrider", ["conicity"], grid_points([axis]), 3.0, 140.0, output=out, chunk=2, resume=True)
+    assert st.evaluated == 3
+    assert sorted(out.read_text().splitlines()) == sorted(text.splitlines())
+
+
+def test_sobol_indices_of_a_parameter_without_effect():
+    # the wheelset's longitudinal suspension does not couple to its lateral hunting: its Sobol' indices
+    # are zero, and the conicity explains all the variance of the critical speed
+    dists = [parse_sample("wheelsets.ws.conicity~uniform(0.1,0.3)"),
+             parse_sample("longitudinal_stiffness~uniform(5e6,1e7)")]
+    idx, st = sobol_analysis("wheelset", dists, 32, 10.0, 400.0, seed=3)
+    assert len(st.records) == 32 * 4
+    assert idx["first_order"]["wheelsets.ws.conicity"] == pytest.approx(1.0, abs=0.1)
+    assert idx["total"]["wheelsets.ws.conicity"] == pytest.approx(1.0, abs=0.1)
+    assert abs(idx["first_order"]["longitudinal_stiffness"]) < 0.02
+    assert abs(idx["total"]["longitudinal_stiffness"]) < 0.02
+
+
+def test_sensitivity_against_finite_differences():
+    res = sensitivity("cooperrider", 10.0, 100.0, parameters=["conicity", "k1", "k2", "D2", "a"])
+    m = load_model("cooperrider")
+    for name in res.ranked():
+        theta = res.values[name]
+        h = 1e-4 * abs(theta)
+        vp = critical_speed(m.with_overrides([(name, theta + h)]), 10.0, 100.0, tol=1e-12).critical_speed
+        vm = critical_speed(m.with_overrides([(name, theta - h)]), 10.0, 100.0, tol=1e-12).critical_speed
+        assert res.derivatives[name] == pytest.approx((vp - vm) / (2 * h), rel=1e-4)
+    # kinematic scaling: for the paper's undamped bogie V_c ~ sqrt(r / lambda)
+    paper = sensitivity("paper-18-100", 1.0, 100.0, parameters=["conicity", "wheel_radius"])
+    assert paper.elasticities["conicity"] == pytest.approx(-0.5, abs=0.01)
+    assert paper.elasticities["wheel_radius"] == pytest.approx(0.5, abs=0.01)
+
+
+def test_cli_study_and_sensitivity(cli, tmp_path):
+    code, out, err = cli("study", "wheelset", "--vary", "wheelsets.ws.conicity=0.1:0.3:3", "--range", "10:400")
+    assert code == 0, err
+    assert "3 points over wheelsets.ws.conicity" in out and "V_c (km/h)" in out
+    code, out, err = cli("study", "wheelset", "--sample", "wheelsets.ws.conicity~uniform(0.1,0.3)", "--samples", "8",
+                         "--range", "10:400", "--format", "json")
+    assert code == 0, err
+    import json
+
+    doc = json.loads(out)
+    assert doc["summary"]["points"] == 8 and len(doc["points"]) == 8
+    code, out, err = cli("sensitivity", "wheelset", "--range", "10:400", "--format", "json")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["parameters"][0]["name"] in ("lateral_stiffness", "yaw_stiffness")
+    for args, message in [(["--vary", "yaw_stiffness=1:2"], "START:STOP:N"), ([], "either --vary"),
+                          (["--vary", "nothing=1:2:2"], "neither a parameter"),
+                          (["--vary", "yaw_stiffness=1:2:2", "--resume"], "--resume needs --output"),
+                          (["--vary", "yaw_stiffness=1:2:2", "--output", "x.parquet"], "expected a .csv")]:
+        code, _, err = cli("study", "wheelset", *args)
+        assert code == 2 and message in err, (args, err)
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_study_on_a_local_dask_cluster(tmp_path):
+    pytest.importorskip("distributed")
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                               "--port", str(port), "--no-dashboard"], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL, env=env)]
+    try:
+        for _ in range(2):
+            procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address,
+                                           "--nworkers", "1", "--nthreads", "1", "--no-dashboard"],
+                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env))
+        from distributed import Client
+
+        with Client(address, timeout=60) as c:
+            c.wait_for_workers(2, timeout=60)
+        axis = parse_vary("conicity=0.1:0.3:24")
+        pts = grid_points([axis])
+        on_cluster = run_study("cooperrider", ["conicity"], pts, 3.0, 140.0, scheduler=address, chunk=4,
+                               output=tmp_path / "dask.csv")
+        local = run_study("cooperrider", ["conicity"], pts, 3.0, 140.0, workers=1, chunk=4,
+                          output=tmp_path / "local.csv")
+        assert (tmp_path / "dask.csv").read_text() == (tmp_path / "local.csv").read_text()
+        assert np.array_equal(on_cluster.critical_speeds, local.critical_speeds)
+    finally:
+        for p in procs[::-1]:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
