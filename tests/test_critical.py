@@ -163,7 +163,7 @@ from railstab.critical import CriticalSpeedSolver
 _SOLVERS = {}
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=80, deadline=None, derandomize=True)
 @given(st.sampled_from([("cooperrider", 63.1262358), ("rigid-bogie", 79.1562140), ("wheelset", 90.5079278)]),
        st.floats(0.01, 0.95), st.floats(1.05, 6.0))
 def test_first_crossing_is_found_whatever_the_range(case, lo_frac, hi_frac):

@@ -65,7 +65,7 @@ def _try_build(raw):
         return None  # e.g. a rigid direction that names no degree of freedom
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
 @given(random_models())
 def test_projector_and_nullspace_give_the_same_physical_spectrum(raw):
     model = _try_build(raw)

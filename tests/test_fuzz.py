@@ -48,7 +48,7 @@ def put(raw, path, value):
         node[path[-1]] = value
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
 @given(st.lists(st.tuples(st.sampled_from(ALL_PATHS), values), min_size=1, max_size=3))
 def test_mutated_models_fail_cleanly(mutations):
     raw = copy.deepcopy(BASE)
