@@ -153,6 +153,7 @@ def _bisect(f, lo: float, hi: float) -> float:
     return 0.5 * (lo + hi)
 
 
+@lru_cache(maxsize=256)
 def hertz_contact(
     normal_load: float,
     wheel_radius: float,

@@ -153,8 +153,8 @@ def zero_structure(mass, damping, creep, stiffness, tol: float = ZERO_RANK_TOL,
         return 0, np.zeros((0, 0)), False
     lm = np.linalg.cholesky(mass)
 
-    def scaled(x):
-        return sla.solve_triangular(lm, sla.solve_triangular(lm, x, lower=True).T, lower=True).T
+    def scaled(x):   # L^-1 x L^-T by two solves (numpy's: less call overhead for these small matrices)
+        return np.linalg.solve(lm, np.linalg.solve(lm, x).T).T
 
     kt = scaled(stiffness)
     u, sv, vh = np.linalg.svd(kt)
@@ -176,7 +176,7 @@ def zero_structure(mass, damping, creep, stiffness, tol: float = ZERO_RANK_TOL,
             rank_t = max(rank_t, int(np.sum(st > tol * scale)))
             doubt |= bool(np.any((st > tol * scale) & (st <= ZERO_DOUBT * tol * scale)))
     # ker K in the unscaled coordinates: K (L^-T u0) = 0, orthonormalised
-    ker_k, _ = np.linalg.qr(sla.solve_triangular(lm.T, u0, lower=False))
+    ker_k, _ = np.linalg.qr(np.linalg.solve(lm.T, u0))
     return d + (d - rank_t), ker_k, doubt
 
 

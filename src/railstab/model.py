@@ -365,7 +365,7 @@ def _apply_override(raw: dict, path: str, value: Any, origin: str) -> list[str]:
             elif isinstance(node, dict):
                 here = f"{where}.{seg}" if where else seg
                 if last:
-                    node[seg] = copy.deepcopy(value)
+                    node[seg] = _copy_tree(value)
                     done.append(here)
                     continue
                 if seg not in node:
@@ -717,8 +717,8 @@ def model_from_dict(raw: Mapping, source: str = "<model>", variant: str | None =
     ModelError
         With the file, the key and what was expected.
     """
-    original = copy.deepcopy(dict(raw))
-    data = copy.deepcopy(dict(raw))
+    original = _copy_tree(dict(raw))
+    data = _copy_tree(dict(raw))
     _check_keys(data, _TOP_KEYS, source, "")
     for k in _LISTS:
         if k in data and (not isinstance(data[k], list) or not all(isinstance(e, dict) for e in data[k])):
@@ -805,6 +805,15 @@ def _validate(data: dict, original: dict, source: str, variant: str | None, orig
     return Model(name=str(name), source=source, variant=variant, speed=speed, bodies=bodies,
                  connections=connections, constraints=constraints, variants=variants,
                  parameters=dict(params), description=str(meta.get("description", "")), raw=original)
+
+
+def _copy_tree(node):
+    """A copy of TOML data (dicts, lists, scalars): what copy.deepcopy does, several times faster."""
+    if isinstance(node, dict):
+        return {k: _copy_tree(v) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_copy_tree(v) for v in node]
+    return node
 
 
 def _cycle_check(params: Mapping[str, Any], start: str, source: str) -> None:
