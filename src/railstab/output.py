@@ -25,6 +25,11 @@ __all__ = [
 ]
 
 
+def _model_title(m) -> str:
+    """``name, variant V`` of a model."""
+    return m.name + (f", variant {m.variant}" if m.variant else "")
+
+
 def to_json(doc) -> str:
     """JSON text with NaN and infinity written as null."""
     def clean(x):
@@ -277,7 +282,7 @@ def critical_table(res) -> str:
     """Human-readable report of a critical-speed search."""
     m = res.model
     lo, hi = res.speed_range
-    lines = [m.name + (f", variant {m.variant}" if m.variant else ""),
+    lines = [_model_title(m),
              f"range {lo:.4g}-{hi:.4g} m/s ({lo * 3.6:.4g}-{hi * 3.6:.4g} km/h), method {res.method}, "
              f"tol {res.tol:g}", ""]
     if res.status == "unstable-at-low-end":
@@ -308,7 +313,7 @@ def sweep_table(res) -> str:
     """One row per tracked mode: eigenvalue at both ends, least damping and where; then the crossings."""
     m = res.model
     v = res.speeds
-    lines = [m.name + (f", variant {m.variant}" if m.variant else ""),
+    lines = [_model_title(m),
              f"{len(v)} speeds {v[0]:.4g}-{v[-1]:.4g} m/s ({v[0] * 3.6:.4g}-{v[-1] * 3.6:.4g} km/h), "
              f"method {res.method}, {len(res.labels)} tracked modes", ""]
     z = res.damping_ratio
@@ -415,7 +420,7 @@ def limit_table(lim) -> str:
     """The stiff limit: each constrained mode against its elastic counterparts."""
     k = lim.stiffness
     m = lim.model
-    lines = [m.name + (f", variant {m.variant}" if m.variant else ""),
+    lines = [_model_title(m),
              f"connections {', '.join(lim.connections)}: directions {', '.join(lim.directions)} elastic "
              f"({k[0]:.3g} to {k[-1]:.3g}, {len(k)} steps) against rigid; V = {lim.speed:.4g} m/s", ""]
     show = sorted({0, len(k) // 2, len(k) - 1})
