@@ -208,3 +208,16 @@ def test_study_on_a_local_dask_cluster(tmp_path):
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+def test_resume_refuses_a_file_of_another_study(tmp_path):
+    from railstab import RequestError
+
+    out = tmp_path / "s.csv"
+    dists = [parse_sample("conicity~uniform(0.1,0.3)")]
+    run_study("cooperrider", ["conicity"], sample_points(dists, 8, "sobol", seed=1), 3.0, 140.0, output=out)
+    with pytest.raises(RequestError, match="written by another study"):
+        run_study("cooperrider", ["conicity"], sample_points(dists, 8, "sobol", seed=2), 3.0, 140.0, output=out,
+                  resume=True)
+    with pytest.raises(RequestError, match="--workers"):
+        run_study("cooperrider", ["conicity"], sample_points(dists, 8, "sobol", seed=1), 3.0, 140.0, workers=0)

@@ -166,6 +166,7 @@ class StiffLimit:
     pairs: list[LimitPair]
     unmatched: list[dict]
     rate: float | None
+    upper_rate: float | None = None
 
     def to_dict(self) -> dict:
         """The JSON document of CONTRACT.md (``railstab limit --format json``)."""
@@ -174,7 +175,7 @@ class StiffLimit:
         return {
             "model": self.model.name, "variant": self.model.variant, "speed": self.speed,
             "connections": self.connections, "directions": self.directions,
-            "stiffness": [float(k) for k in self.stiffness], "rate": self.rate,
+            "stiffness": [float(k) for k in self.stiffness], "rate": self.rate, "upper_rate": self.upper_rate,
             "pairs": [{"constrained": cx(pr.constrained), "elastic": [cx(p) for p in pr.elastic],
                        "relative_distance": pr.relative_distance, "mac": pr.mac, "label": pr.label,
                        "index": pr.index} for pr in self.pairs],
@@ -312,6 +313,9 @@ def stiff_limit(model: str | Model, connections: str = "*", directions=("x", "y"
             if b.index not in used:
                 unmatched.append({"stiffness": float(kk), "eigenvalue": [b.eigenvalue.real, b.eigenvalue.imag],
                                   "frequency_hz": b.frequency_hz, "label": b.label, "index": b.index})
+    half = len(k) // 2
+    upper = [LimitPair(p.constrained, p.label, p.index, p.elastic[half:], p.relative_distance[half:], p.mac[half:])
+             for p in pairs]
     return StiffLimit(model=base, connections=names, directions=dirs, stiffness=k, speed=v,
                       constrained=constrained, elastic=elastic, pairs=pairs, unmatched=unmatched,
-                      rate=_fit_rate(k, pairs))
+                      rate=_fit_rate(k, pairs), upper_rate=_fit_rate(k[half:], upper))

@@ -132,6 +132,7 @@ class CriticalSpeed:
     unstable_at_low_end: list[tuple[complex, str]]
     evaluations: int
     samples: list[_Sample] = field(repr=False, default_factory=list)
+    verification: int = 0   # of the evaluations, eigenvalue-only checks of the dense verification grid
 
     @property
     def critical_speed(self) -> float | None:
@@ -165,6 +166,7 @@ class CriticalSpeed:
             "eigenvalue": None if c is None else [c.eigenvalue.real, c.eigenvalue.imag],
             "kind": None if c is None else c.kind,
             "evaluations": self.evaluations,
+            "verification_speeds": self.verification,
             "status": self.status,
             "method": self.method,
             "tol": self.tol,
@@ -671,6 +673,7 @@ def _solve(model: Model, form: Formulation, method: str, vmin, vmax, tol, all_cr
         i += 1
 
     crossings.sort(key=lambda c: c.speed)
+    checked = 0
     if verify and not unstable_low:
         # an eigenvalue-only check on a dense grid below the result (one batched LAPACK call): a
         # window of instability too narrow or too shallow for the Hermite dip test is found here
@@ -682,6 +685,7 @@ def _solve(model: Model, form: Formulation, method: str, vmin, vmax, tol, all_cr
             grid = np.geomspace(vmin, top, verify + 2)[1:-1]
             w = form.eigenvalues(grid)
             ev.count += len(grid)
+            checked += len(grid)
             mask = physical_mask(w, ev.cluster)
             g = np.where(mask, _margins(w), -np.inf).max(axis=1)
             hit = np.flatnonzero(g > 0)
@@ -702,4 +706,4 @@ def _solve(model: Model, form: Formulation, method: str, vmin, vmax, tol, all_cr
         status = "ok" if critical else "stable-in-range"
     return CriticalSpeed(model=model, speed_range=(float(vmin), float(vmax)), method=method, tol=tol,
                          status=status, critical=critical, crossings=crossings, unstable_at_low_end=unstable_low,
-                         evaluations=ev.count, samples=samples)
+                         evaluations=ev.count, samples=samples, verification=checked)

@@ -414,6 +414,8 @@ class _Resolver:
         self.source = source
 
     def __call__(self, value: Any, dimension: str, key: str, _chain: tuple[str, ...] = ()) -> float:
+        if isinstance(value, str) and value.strip().startswith("-") and value.strip()[1:].strip() in self.params:
+            return -self(value.strip()[1:].strip(), dimension, key, _chain)   # "-s1": minus a parameter
         if isinstance(value, str) and value.strip() in self.params:
             name = value.strip()
             if name in _chain:
@@ -424,9 +426,10 @@ class _Resolver:
             try:
                 return to_si(value, dimension, source=self.source, key=key)
             except ModelError as exc:
-                hint = _suggest(value, self.params) if self.params and not any(c.isdigit() for c in value) else ""
-                if hint:
-                    raise ModelError(f"{exc.message}; not a parameter either{hint}", self.source, key) from None
+                close = difflib.get_close_matches(value.strip().lstrip("-"), list(self.params), n=1, cutoff=0.6)
+                if close and not any(c.isdigit() for c in value):
+                    raise ModelError(f"{exc.message}; no parameter is named {value.strip()!r} either; "
+                                     f"did you mean {close[0]!r}?", self.source, key) from None
                 raise
         return to_si(value, dimension, source=self.source, key=key)
 

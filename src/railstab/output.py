@@ -305,7 +305,9 @@ def critical_table(res) -> str:
         lines.append(_table(("m/s", "km/h", "crossing", "kind", "Hz", "mode"), rows,
                             [">", ">", "<", "<", ">", "<"]))
     lines.append("")
-    lines.append(f"{res.evaluations} eigen-analyses")
+    search = res.evaluations - res.verification
+    lines.append(f"{search} eigen-analyses" + (f", and a check of max Re p at {res.verification} speeds below "
+                                               "(eigenvalues only; --verify 0 to skip)" if res.verification else ""))
     return "\n".join(lines)
 
 
@@ -432,9 +434,13 @@ def limit_table(lim) -> str:
         rows.append([pr.index, format_eigenvalue(pr.constrained, pair=pr.constrained.imag > 0)] + d +
                     ["-" if last is None else f"{last:.5f}", pr.label])
     lines.append(_table(header, rows, ["<", ">"] + [">"] * len(show) + [">", "<"]))
+    lines.append("('-': no elastic mode pairs with it at that stiffness, MAC < 0.5)")
     lines.append("")
-    lines.append(f"fitted rate: relative distance ~ stiffness^{lim.rate:.3f}" if lim.rate is not None
-                 else "fitted rate: not enough points")
+    lines.append(f"fitted rate over all stiffnesses: relative distance ~ stiffness^{lim.rate:.3f}"
+                 if lim.rate is not None else "fitted rate: not enough points")
+    if lim.upper_rate is not None and len(k) >= 4:
+        lines.append(f"over the upper half ({k[len(k) // 2]:.3g} to {k[-1]:.3g}): stiffness^{lim.upper_rate:.3f} "
+                     "(the softest ones may not be in the asymptotic range yet)")
     top = [u for u in lim.unmatched if u["stiffness"] == k[-1]]
     prev = [u for u in lim.unmatched if len(k) > 1 and u["stiffness"] == k[-2]]
     lines.append(f"elastic modes with no constrained counterpart (they break the constraints): {len(top)} "

@@ -426,13 +426,28 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
     header = list(names) + RESULT_COLUMNS
     done: dict[int, dict] = {}
     out_path = Path(output) if output else None
+    if workers is not None and workers < 1:
+        raise RequestError(f"--workers: expected 1 or more, got {workers}")
     if out_path is not None:
         if out_path.suffix.lower() != ".csv":
             raise RequestError(f"--output: expected a .csv file, got {str(out_path)!r}")
+        # a fingerprint of the study (points, range, tolerance, model) beside the output, so that
+        # --resume never completes a file with the points of another study
+        import hashlib
+        import json
+
+        stamp = hashlib.sha256(np.ascontiguousarray(points).tobytes() + json.dumps(
+            [str(source), variant, [list(map(str, o)) for o in overrides], list(names), vmin, vmax, tol]).encode()
+        ).hexdigest()
+        side = out_path.with_name(out_path.name + ".study")
         if resume and out_path.exists():
+            if not side.exists() or side.read_text().strip() != stamp:
+                raise RequestError(f"--resume: {out_path} was written by another study (other points, seed, "
+                                   "design, range, tolerance or model); remove it or drop --resume")
             done = _read_done(out_path, header)
         elif out_path.exists() and not resume:
             out_path.unlink()
+        side.write_text(stamp + "\n")
     todo = [i for i in range(points.shape[0]) if i not in done]
     chunks = [todo[i:i + chunk] for i in range(0, len(todo), chunk)]
     if workers is None:
