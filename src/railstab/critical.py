@@ -409,10 +409,6 @@ def _crossing(ev: _Evaluator, s: _Sample, k: int, speed: float, step: float = 0.
                     frequency_hz=abs(p_c.imag) / (2 * math.pi), label=label, derivative=d, shape=gamma)
 
 
-def _crossing_at(ev: _Evaluator, s: _Sample) -> Crossing:
-    return _crossing(ev, s, int(np.argmax(s.eigenvalues.real)), s.speed)
-
-
 def _locate_max(ev: _Evaluator, a: _Sample, b: _Sample, tol: float) -> Crossing:
     """The loss of stability inside [a.speed, b.speed]: a root of g(V) = max Re p over the
     physical eigenvalues, where g(a) < 0 <= g(b).

@@ -211,8 +211,6 @@ class Formulation:
     dropped_constraints: list[str]
     basis: np.ndarray
     physical_zeros: int = 0
-    _reduced_constant: np.ndarray | None = field(default=None, repr=False)
-    _reduced_inverse_speed: np.ndarray | None = field(default=None, repr=False)
     _lwork: int | None = field(default=None, repr=False)
 
     @property
@@ -433,7 +431,7 @@ def _formulate(sm: SystemMatrices, method: str = "projector") -> Formulation:
                                   nt @ sm.total_stiffness() @ basis)
     if method == "nullspace":
         _check_finite(r0, r1)
-        out = Formulation("nullspace", sm, r0, r1, lmat, names, dropped, basis, zeros, r0, r1)
+        out = Formulation("nullspace", sm, r0, r1, lmat, names, dropped, basis, zeros)
         out.stiffness_null, out.zero_count_doubtful = ker_k, doubt
         return out
     cho = sla.cho_factor(sm.mass)
@@ -456,6 +454,6 @@ def _formulate(sm: SystemMatrices, method: str = "projector") -> Formulation:
     a0[:n, n:] = -sol[:, 2 * n:]
     a0[n:, :n] = np.eye(n)
     _check_finite(a0, a1)
-    out = Formulation("projector", sm, a0, a1, lmat, names, dropped, np.eye(n), zeros, r0, r1)
+    out = Formulation("projector", sm, a0, a1, lmat, names, dropped, np.eye(n), zeros)
     out.stiffness_null, out.zero_count_doubtful = ker_k, doubt
     return out
