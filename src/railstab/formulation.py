@@ -425,11 +425,11 @@ def _formulate(sm: SystemMatrices, method: str = "projector") -> Formulation:
     lmat, names, dropped = _constraints(sm)
     n = sm.n
     basis = _null_basis(lmat, n)
-    r0, r1 = _reduced(sm, basis)
     nt = basis.T
     zeros, ker_k, doubt = zero_structure(nt @ sm.mass @ basis, nt @ sm.damping @ basis, nt @ sm.creep_damping @ basis,
-                                  nt @ sm.total_stiffness() @ basis)
+                                         nt @ sm.total_stiffness() @ basis)
     if method == "nullspace":
+        r0, r1 = _reduced(sm, basis)
         _check_finite(r0, r1)
         out = Formulation("nullspace", sm, r0, r1, lmat, names, dropped, basis, zeros)
         out.stiffness_null, out.zero_count_doubtful = ker_k, doubt
