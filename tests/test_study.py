@@ -221,3 +221,43 @@ def test_resume_refuses_a_file_of_another_study(tmp_path):
                   resume=True)
     with pytest.raises(RequestError, match="--workers"):
         run_study("cooperrider", ["conicity"], sample_points(dists, 8, "sobol", seed=1), 3.0, 140.0, workers=0)
+
+
+def test_studies_and_sensitivities_keep_the_set_overrides():
+    st = run_study("cooperrider", ["conicity"], np.array([[0.15], [0.2]]), 10.0, 100.0, overrides=[("k1", 4e6)])
+    m = load_model("cooperrider", overrides=[("k1", 4e6)])
+    for lam, vc in zip((0.15, 0.2), st.critical_speeds):
+        assert vc == pytest.approx(critical_speed(m.with_overrides([("conicity", lam)]), 10.0, 100.0).critical_speed,
+                                   rel=1e-9)
+    res = sensitivity(load_model("cooperrider", overrides=[("conicity", 0.3)]), 10.0, 100.0, parameters=["r0"])
+    base = load_model("cooperrider", overrides=[("conicity", 0.3)])
+    h = 1e-5
+    fd = (critical_speed(base.with_overrides([("r0", 0.425 + h)]), 10.0, 100.0, tol=1e-12).critical_speed
+          - critical_speed(base.with_overrides([("r0", 0.425 - h)]), 10.0, 100.0, tol=1e-12).critical_speed) / (2 * h)
+    assert res.derivatives["r0"] == pytest.approx(fd, rel=1e-4)
+
+
+def test_one_worker_writes_chunks_as_they_finish(tmp_path):
+    out = tmp_path / "s.csv"
+    seen = []
+
+    def progress(done, total):
+        seen.append(out.read_text().count("\n"))
+
+    run_study("cooperrider", ["conicity"], np.linspace(0.1, 0.3, 12)[:, None], 3.0, 140.0, output=out, chunk=3,
+              workers=1, progress=progress)
+    assert seen == [4, 7, 10, 13]   # header + 3 rows after the first chunk, and so on
+
+
+def test_study_requests_that_are_refused(cli, tmp_path):
+    for args, message in [
+        (["--vary", "k2=1 kg:2 kg:2"], "expected a stiffness"),
+        (["--vary", "conicity=0.1:0.2:2", "--vary", "conicity=0.3:0.4:2"], "varied twice"),
+        (["--vary", "conicity=0.1:0.2:2", "--tol", "0"], "tolerance"),
+        (["--vary", "conicity=0.1:0.2:2", "--output", str(tmp_path / "no" / "x.csv")], "does not exist"),
+        (["--sample", "conicity~uniform(0.1,0.2)", "--samples", "8", "--indices"], "at least two"),
+        (["--sample", "r0~uniform(-0.2,0.5)", "conicity~uniform(0.1,0.2)", "--samples", "8", "--indices"],
+         "points failed"),
+    ]:
+        code, _, err = cli("study", "cooperrider", "--range", "10:100", *args)
+        assert code == 2 and message in err, (args, err)

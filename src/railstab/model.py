@@ -217,6 +217,8 @@ class Model:
     parameters: dict[str, Any] = field(default_factory=dict)
     description: str = ""
     raw: dict = field(default_factory=dict, repr=False)
+    #: The overrides applied at load time (``--set``), kept so that :meth:`with_overrides` adds to them.
+    overrides: list = field(default_factory=list, repr=False)
 
     @property
     def wheelsets(self) -> list[Wheelset]:
@@ -236,7 +238,7 @@ class Model:
     def with_overrides(self, overrides: Iterable[tuple[str, Any]] = (), variant: str | None = None) -> "Model":
         """A new model from this one's file with further overrides or another variant."""
         return model_from_dict(self.raw, source=self.source, variant=variant or self.variant or "none",
-                               overrides=list(overrides))
+                               overrides=list(self.overrides) + list(overrides))
 
 
 # --------------------------------------------------------------------------- helpers
@@ -742,7 +744,9 @@ def model_from_dict(raw: Mapping, source: str = "<model>", variant: str | None =
     for path, value in overrides:
         origins += [(key, f"--set {path}") for key in _apply_override(data, path, value, "--set")]
     try:
-        return _validate(data, original, source, variant, origins)
+        model = _validate(data, original, source, variant, origins)
+        model.overrides = list(overrides)
+        return model
     except ModelError as exc:
         if exc.key and exc.source == source:
             for key, origin in reversed(origins):

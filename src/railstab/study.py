@@ -40,6 +40,7 @@ class Axis:
 
     name: str
     values: np.ndarray
+    unit_text: str | None = None   # a value as written with units, checked against the parameter
 
 
 @dataclass
@@ -50,6 +51,7 @@ class Distribution:
     kind: str
     a: float
     b: float
+    unit_text: str | None = None
 
     def ppf(self, u: np.ndarray) -> np.ndarray:
         """Map points of the unit interval to the distribution (inverse CDF)."""
@@ -107,7 +109,16 @@ def parse_vary(text: str) -> Axis:
         values = np.geomspace(start, stop, n)
     else:
         values = np.linspace(start, stop, n)
-    return Axis(name, values)
+    return Axis(name, values, _unit_text(parts[0]) or _unit_text(parts[1]))
+
+
+def _unit_text(text: str) -> str | None:
+    t = text.strip()
+    try:
+        float(t)
+        return None
+    except ValueError:
+        return t
 
 
 _SAMPLE_RE = re.compile(r"^\s*([^~\s]+)\s*~\s*(uniform|normal|loguniform)\s*\((.*),(.*)\)\s*$")
@@ -127,7 +138,7 @@ def parse_sample(text: str) -> Distribution:
         raise RequestError(f"--sample {name}: loguniform needs a > 0")
     if kind == "normal" and not b > 0:
         raise RequestError(f"--sample {name}: sigma must be positive, got {b:g}")
-    return Distribution(name, kind, a, b)
+    return Distribution(name, kind, a, b, _unit_text(m.group(3)) or _unit_text(m.group(4)))
 
 
 def grid_points(axes: list[Axis]) -> np.ndarray:
@@ -166,7 +177,9 @@ _BASE_CACHE: dict = {}
 def _base(source, variant, overrides):
     from .model import load_model
 
-    key = (str(source), variant, tuple((k, repr(v)) for k, v in overrides))
+    path = Path(str(source))
+    stamp = path.stat().st_mtime_ns if path.exists() else None   # an edited file is read again
+    key = (str(source), stamp, variant, tuple((k, repr(v)) for k, v in overrides))
     if key not in _BASE_CACHE:
         _BASE_CACHE.clear()
         _BASE_CACHE[key] = load_model(source, variant=variant, overrides=list(overrides))
@@ -316,7 +329,7 @@ class Study:
             if self.operating_speed:
                 ax.axhline(self.operating_speed * 3.6, color="C3", ls="--", label="operating speed")
                 ax.legend()
-        elif self.axes and len(self.axes) == 2:
+        elif self.axes and len(self.axes) == 2 and min(len(a.values) for a in self.axes) >= 2:
             fig = fig or plt.figure(figsize=(7, 5.5))
             ax = fig.add_subplot()
             a0, a1 = self.axes
@@ -360,16 +373,14 @@ def _executor(workers: int, scheduler: str | None):
             raise RequestError(f"--scheduler: cannot reach {scheduler}: {exc}") from None
         return client.submit, as_completed, client.close
     if workers <= 1:
-        from concurrent.futures import Future
+        class _Lazy:   # computed when its result is asked for: chunks run one by one, in order
+            def __init__(self, fn, args):
+                self.fn, self.args = fn, args
 
-        def submit(fn, *args):
-            f = Future()
-            try:
-                f.set_result(fn(*args))
-            except BaseException as exc:  # noqa: BLE001
-                f.set_exception(exc)
-            return f
-        return submit, lambda fs: list(fs), lambda: None
+            def result(self):
+                return self.fn(*self.args)
+
+        return (lambda fn, *args: _Lazy(fn, args)), (lambda fs: iter(fs)), (lambda: None)
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -422,12 +433,19 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
     if points.shape[1] != len(names):
         raise RequestError("each point needs one value per parameter")
     base = load_model(source, variant=variant, overrides=list(overrides))   # validates the base model early
-    _check_names(base, names)
+    specs = list(axes or []) + list(distributions or [])
+    _check_names(base, names, [getattr(sp, "unit_text", None) for sp in specs] if len(specs) == len(names) else ())
     header = list(names) + RESULT_COLUMNS
     done: dict[int, dict] = {}
     out_path = Path(output) if output else None
     if workers is not None and workers < 1:
         raise RequestError(f"--workers: expected 1 or more, got {workers}")
+    if len(set(names)) != len(names):
+        raise RequestError(f"a parameter is varied twice: {', '.join(names)}")
+    if not 0 < tol < 0.1:
+        raise RequestError(f"--tol: expected a tolerance between 0 and 0.1, got {tol!r}")
+    if output and not Path(output).parent.exists():
+        raise RequestError(f"--output: the folder {str(Path(output).parent)!r} does not exist")
     if out_path is not None:
         if out_path.suffix.lower() != ".csv":
             raise RequestError(f"--output: expected a .csv file, got {str(out_path)!r}")
@@ -501,15 +519,22 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
                  evaluated=len(todo))
 
 
-def _check_names(base, names) -> None:
+def _check_names(base, names, unit_texts=()) -> None:
     """Every name must be a parameter or a key path of the model (a bad value is a point's error,
-    a bad name is the request's)."""
+    a bad name is the request's); a value given with units must have the parameter's dimension."""
     import copy
 
     from .model import _apply_override
 
     for n in names:
         _apply_override(copy.deepcopy(base.raw), n, 0.0, "--vary/--sample")
+    for n, text in zip(names, unit_texts):
+        if text:
+            try:
+                base.with_overrides([(n, text)])
+            except ModelError as exc:
+                if "dimension" in exc.message or "expected a" in exc.message:
+                    raise RequestError(f"--vary/--sample {n}: {text!r}: {exc.message}") from None
 
 
 def _evaluate_indexed(source, variant, overrides, names, values, indices, vmin, vmax, tol):
@@ -534,9 +559,14 @@ def sobol_analysis(source, dists: list[Distribution], n: int, vmin: float, vmax:
 
     if n < 2 or n & (n - 1):
         raise RequestError(f"--samples for Sobol' indices must be a power of 2, got {n}")
+    if len(dists) < 2:
+        raise RequestError("Sobol' indices need at least two sampled parameters")
     names = [d.name for d in dists]
     output = kw.pop("output", None)
-    kw.pop("resume", None)
+    if kw.pop("resume", False):
+        raise RequestError("--resume does not work with --indices (the estimators need every point at once)")
+    if output and Path(output).suffix.lower() != ".csv":
+        raise RequestError(f"--output: expected a .csv file, got {str(output)!r}")
     parts = []
 
     def func(x):   # x: (d, m); scipy calls it for A, B and the AB_i
@@ -545,6 +575,10 @@ def sobol_analysis(source, dists: list[Distribution], n: int, vmin: float, vmax:
         return st.censored_speeds()[None, :]
 
     res = sobol_indices(func=func, n=n, dists=[d.scipy() for d in dists], random_state=seed)
+    bad = [r["status"] for st in parts for r in st.records if r["status"].startswith("error")]
+    if bad:
+        raise RequestError(f"{len(bad)} sampled points failed (e.g. {bad[0]}); Sobol' indices need a critical "
+                           "speed at every point: narrow the distributions")
     first = np.atleast_1d(np.asarray(res.first_order)).ravel()
     total = np.atleast_1d(np.asarray(res.total_order)).ravel()
     indices = {"first_order": dict(zip(names, map(float, first))), "total": dict(zip(names, map(float, total)))}
