@@ -164,7 +164,7 @@ def test_cli_study_and_sensitivity(cli, tmp_path):
     for args, message in [(["--vary", "yaw_stiffness=1:2"], "START:STOP:N"), ([], "either --vary"),
                           (["--vary", "nothing=1:2:2"], "neither a parameter"),
                           (["--vary", "yaw_stiffness=1:2:2", "--resume"], "--resume needs --output"),
-                          (["--vary", "yaw_stiffness=1:2:2", "--output", "x.parquet"], "expected a .csv")]:
+                          (["--vary", "yaw_stiffness=1:2:2", "--output", "x.txt"], "expected a .csv or .parquet")]:
         code, _, err = cli("study", "wheelset", *args)
         assert code == 2 and message in err, (args, err)
 
@@ -261,3 +261,18 @@ def test_study_requests_that_are_refused(cli, tmp_path):
     ]:
         code, _, err = cli("study", "cooperrider", "--range", "10:100", *args)
         assert code == 2 and message in err, (args, err)
+
+
+def test_parquet_output_and_resume(tmp_path):
+    pq = pytest.importorskip("pyarrow.parquet")
+    out = tmp_path / "s.parquet"
+    axis = parse_vary("conicity=0.1:0.3:6")
+    st = run_study("cooperrider", ["conicity"], grid_points([axis]), 3.0, 140.0, output=out, chunk=2)
+    table = pq.read_table(out).to_pylist()
+    assert [r["point"] for r in table] == list(range(6))
+    assert list(table[0]) == ["conicity", "critical_speed", "frequency_hz", "label", "status", "point"]
+    assert [r["critical_speed"] for r in table] == pytest.approx(list(st.critical_speeds))
+    assert not (tmp_path / "s.parquet.partial.csv").exists()
+    again = run_study("cooperrider", ["conicity"], grid_points([axis]), 3.0, 140.0, output=out, chunk=2, resume=True)
+    assert again.evaluated == 0
+    assert np.allclose(again.critical_speeds, st.critical_speeds)

@@ -129,7 +129,8 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--range", dest="speed_range", default=DEFAULT_RANGE, metavar="VMIN:VMAX",
                     help=f"speed range of the critical-speed search (default {DEFAULT_RANGE})")
     st.add_argument("--tol", type=float, default=1e-6, help="relative tolerance (default 1e-6)")
-    st.add_argument("--output", metavar="FILE.csv", help="write (append) the points as they finish")
+    st.add_argument("--output", metavar="FILE", help="write the points as they finish: .csv (appended chunk by "
+                    "chunk), or .parquet (written at the end; chunks go to FILE.parquet.partial.csv meanwhile)")
     st.add_argument("--resume", action="store_true", help="continue an interrupted study in --output")
     st.add_argument("--workers", type=int, help="local processes (default: the cores, for large studies)")
     st.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed cluster (tcp://host:port)")

@@ -438,6 +438,15 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
     header = list(names) + RESULT_COLUMNS
     done: dict[int, dict] = {}
     out_path = Path(output) if output else None
+    parquet = None
+    if out_path is not None and out_path.suffix.lower() == ".parquet":
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            raise RequestError("Parquet output needs pyarrow: pip install pyarrow (or write a .csv)") from None
+        # chunks go to a CSV beside it as they finish (resumable); the Parquet file is written
+        # when every point is done
+        parquet, out_path = out_path, out_path.with_name(out_path.name + ".partial.csv")
     if workers is not None and workers < 1:
         raise RequestError(f"--workers: expected 1 or more, got {workers}")
     if len(set(names)) != len(names):
@@ -448,7 +457,7 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
         raise RequestError(f"--output: the folder {str(Path(output).parent)!r} does not exist")
     if out_path is not None:
         if out_path.suffix.lower() != ".csv":
-            raise RequestError(f"--output: expected a .csv file, got {str(out_path)!r}")
+            raise RequestError(f"--output: expected a .csv or .parquet file, got {str(out_path)!r}")
         # a fingerprint of the study (points, range, tolerance, model) beside the output, so that
         # --resume never completes a file with the points of another study
         import hashlib
@@ -457,7 +466,11 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
         stamp = hashlib.sha256(np.ascontiguousarray(points).tobytes() + json.dumps(
             [str(source), variant, [list(map(str, o)) for o in overrides], list(names), vmin, vmax, tol]).encode()
         ).hexdigest()
-        side = out_path.with_name(out_path.name + ".study")
+        side = (parquet or out_path).with_name((parquet or out_path).name + ".study")
+        if parquet is not None and resume and parquet.exists() and not out_path.exists():
+            if not side.exists() or side.read_text().strip() != stamp:
+                raise RequestError(f"--resume: {parquet} was written by another study; remove it or drop --resume")
+            _parquet_to_csv(parquet, out_path, header)   # a finished study: nothing left to compute
         if resume and out_path.exists():
             if not side.exists() or side.read_text().strip() != stamp:
                 raise RequestError(f"--resume: {out_path} was written by another study (other points, seed, "
@@ -514,9 +527,40 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
         if fh is not None:
             fh.close()
     records = [results[i] for i in range(points.shape[0])]
+    if parquet is not None:
+        _write_parquet(parquet, records, names)
+        out_path.unlink(missing_ok=True)
     return Study(names=list(names), points=points, records=records, speed_range=(vmin, vmax), axes=axes,
                  distributions=distributions, model_name=base.name, operating_speed=base.speed,
                  evaluated=len(todo))
+
+
+def _write_parquet(path: Path, records: list[dict], names: list[str]) -> None:
+    """The study as a Parquet table with the CSV's columns (nulls where there is no value)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    cols = {n: pa.array([r[n] for r in records], pa.float64()) for n in names}
+    cols["critical_speed"] = pa.array([r["critical_speed"] for r in records], pa.float64())
+    cols["frequency_hz"] = pa.array([r["frequency_hz"] for r in records], pa.float64())
+    cols["label"] = pa.array([r["label"] for r in records], pa.string())
+    cols["status"] = pa.array([r["status"] for r in records], pa.string())
+    cols["point"] = pa.array([r["point"] for r in records], pa.int64())
+    tmp = path.with_name(path.name + ".tmp")
+    pq.write_table(pa.table(cols), tmp)
+    os.replace(tmp, path)   # never a half-written Parquet file
+
+
+def _parquet_to_csv(path: Path, csv_path: Path, header: list[str]) -> None:
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(path).to_pylist()
+    names = header[:-len(RESULT_COLUMNS)]
+    with open(csv_path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(header)
+        for rec in table:
+            w.writerow(_row(rec, names))
 
 
 def _check_names(base, names, unit_texts=()) -> None:
