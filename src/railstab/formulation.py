@@ -340,8 +340,19 @@ def deflate(form: Formulation) -> Formulation:
     return out
 
 
+_CONSTRAINT_CACHE: dict = {}
+
+
 def _constraints(sm: SystemMatrices):
-    kept, names, dropped = independent_constraints(sm.constraints, sm.constraint_names)
+    # design studies rebuild the same constraint rows thousands of times: remember the split
+    key = (sm.constraints.shape, sm.constraints.tobytes(), tuple(sm.constraint_names))
+    hit = _CONSTRAINT_CACHE.get(key)
+    if hit is None:
+        hit = independent_constraints(sm.constraints, sm.constraint_names)
+        if len(_CONSTRAINT_CACHE) > 64:
+            _CONSTRAINT_CACHE.clear()
+        _CONSTRAINT_CACHE[key] = hit
+    kept, names, dropped = hit
     if dropped:
         warnings.warn(
             f"redundant constraints: rank L = {kept.shape[0]} < {sm.constraints.shape[0]} rows; "
@@ -350,11 +361,22 @@ def _constraints(sm: SystemMatrices):
     return kept, names, dropped
 
 
+_BASIS_CACHE: dict = {}
+
+
 def _null_basis(lmat: np.ndarray, n: int) -> np.ndarray:
     if lmat.shape[0] == 0:
         return np.eye(n)
-    _, _, vh = np.linalg.svd(lmat)
-    return vh[lmat.shape[0]:].T.copy()
+    key = (lmat.shape, lmat.tobytes())
+    hit = _BASIS_CACHE.get(key)
+    if hit is None:
+        _, _, vh = np.linalg.svd(lmat)
+        hit = vh[lmat.shape[0]:].T.copy()
+        hit.setflags(write=False)
+        if len(_BASIS_CACHE) > 64:
+            _BASIS_CACHE.clear()
+        _BASIS_CACHE[key] = hit
+    return hit
 
 
 def _second_order(mass, damping, creep, stiffness):

@@ -238,7 +238,7 @@ class Model:
     def with_overrides(self, overrides: Iterable[tuple[str, Any]] = (), variant: str | None = None) -> "Model":
         """A new model from this one's file with further overrides or another variant."""
         return model_from_dict(self.raw, source=self.source, variant=variant or self.variant or "none",
-                               overrides=list(self.overrides) + list(overrides))
+                               overrides=list(self.overrides) + list(overrides), _pristine=True)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -703,7 +703,7 @@ def _constraint(entry, res, coords: list[str], source, where) -> Constraint:
 
 
 def model_from_dict(raw: Mapping, source: str = "<model>", variant: str | None = None,
-                    overrides: Iterable[tuple[str, Any]] = ()) -> Model:
+                    overrides: Iterable[tuple[str, Any]] = (), _pristine: bool = False) -> Model:
     """Validate a raw model (as read from TOML) and return a :class:`Model`.
 
     Parameters
@@ -722,7 +722,9 @@ def model_from_dict(raw: Mapping, source: str = "<model>", variant: str | None =
     ModelError
         With the file, the key and what was expected.
     """
-    original = _copy_tree(dict(raw))
+    # the file as read is kept in the model (for with_overrides); a model's own raw is never
+    # changed, so rebuilding from it needs no second copy
+    original = raw if _pristine else _copy_tree(dict(raw))
     data = _copy_tree(dict(raw))
     _check_keys(data, _TOP_KEYS, source, "")
     for k in _LISTS:
