@@ -101,7 +101,7 @@ def main():
             finally:
                 stop(procs)
             assert np.array_equal(st.critical_speeds, ref, equal_nan=True)
-            rows.append((f"run_study on a local Dask cluster", workers, len(pts) / dt))
+            rows.append(("run_study on a local Dask cluster", workers, len(pts) / dt))
     print(f"{args.points} critical speeds of {MODEL} {VARIANT} ({VMIN:g}-{VMAX:g} m/s, tol 1e-6), "
           f"{os.cpu_count()} cores")
     print(f"{'execution':<50} {'workers':>7} {'per second':>11} {'100 000 in':>11}")

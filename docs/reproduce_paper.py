@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 
-import railstab
 from railstab.compare import compare, mac, stiff_limit
 from railstab.critical import critical_speed
 from railstab.output import format_eigenvalue
@@ -164,9 +163,9 @@ def main(out_dir: Path) -> None:
                     [("-" if pr.relative_distance[i] is None else f"{pr.relative_distance[i]:.1e}") for i in show]
                     + [f"{pr.mac[-1]:.5f}" if pr.mac[-1] is not None else "-"])
     lines += ["## The stiff limit (SF → SAJ) and Fig. 2", "",
-              f"The axle boxes' C_x^(b) = C_y^(b) from 1e6 to 1e12 N/m against SAJ "
-              f"(`railstab limit --connections 'axlebox-*' --directions x,y --stiffness 1e6:1e12 --steps 13`): "
-              f"relative distance |p_SF − p_SAJ| / |p_SAJ| of every SAJ mode's counterpart.", "",
+              "The axle boxes' C_x^(b) = C_y^(b) from 1e6 to 1e12 N/m against SAJ "
+              "(`railstab limit --connections 'axlebox-*' --directions x,y --stiffness 1e6:1e12 --steps 13`): "
+              "relative distance |p_SF − p_SAJ| / |p_SAJ| of every SAJ mode's counterpart.", "",
               table(["SAJ j", "p (1/s)", "mode"] + [f"{lim.stiffness[i]:.0e} N/m" for i in show] + ["MAC at 1e12"],
                     rows), "",
               f"Fitted rate over all pairs: distance ∝ stiffness^{lim.rate:.3f} over 1e6–1e12 N/m, where the "

@@ -79,6 +79,9 @@ def test_check_and_models(cli):
     assert doc["states"] == {"projector": 34, "nullspace": 14}
     code, out, _ = cli("check", "rigid-bogie")
     assert code == 0 and "OK: the model is valid" in out
+    code, out, _ = cli("check", "wheelset", "--format", "csv")
+    rows = list(csv.DictReader(io.StringIO(out)))
+    assert code == 0 and [r["coordinate"] for r in rows] == ["ws.x", "ws.y", "ws.spin", "ws.yaw"]
     code, out, _ = cli("models")
     assert code == 0 and "paper-18-100" in out and "cooperrider" in out
     code, out, _ = cli("models", "--format", "json")

@@ -1,6 +1,5 @@
 """Critical speed against independent results: Hurwitz, dense bisection, finite differences."""
 
-import math
 
 import numpy as np
 import pytest

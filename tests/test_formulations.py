@@ -1,6 +1,5 @@
 """Projector against null space (the paper's central claim), classification, redundant constraints."""
 
-import math
 import warnings
 
 import numpy as np

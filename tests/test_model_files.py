@@ -1,6 +1,5 @@
 """Model files: parameters, units, variants, overrides, and every bad input of the issue."""
 
-import json
 import subprocess
 import sys
 import textwrap

@@ -8,7 +8,7 @@ import pytest
 import scipy.linalg as sla
 from hypothesis import HealthCheck, assume, given, settings
 
-from railstab import RailstabWarning, assemble, modes
+from railstab import RailstabWarning, modes
 from railstab.compare import compare, mac, stiff_limit
 
 from conftest import build

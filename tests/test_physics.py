@@ -5,8 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from railstab import assemble, formulate, modes
-from railstab.modes import analyse
+from railstab import assemble, modes
 
 from conftest import build, free_wheelset, match_eigenvalues, oscillator
 

@@ -327,7 +327,6 @@ def _cmd_limit(args) -> int:
 
 
 def _cmd_study(args) -> int:
-    import numpy as np
 
     from .model import parse_override
     from .output import study_table, to_json
@@ -440,9 +439,7 @@ def _plot(result, path: str) -> None:
 def _cmd_check(args) -> int:
     from .assembly import assemble
     from .formulation import formulate
-    from .output import check_report, check_table, to_json
-
-    from .model import load_model, parse_override
+    from .output import check_csv, check_report, check_table, to_json
 
     speed = _speed(args.speed)
     model = _load(args)
@@ -450,14 +447,12 @@ def _cmd_check(args) -> int:
     if speed is not None:
         report["speed"] = speed
     # every variant of the file must load too
-    overrides = [parse_override(s) for s in args.overrides]
     problems = {}
     for name in model.variants:
         if name == model.variant:
             continue
         try:
-            v = load_model(args.model or DEFAULT_MODEL, variant=name, overrides=overrides)
-            formulate(assemble(v), args.method)
+            formulate(assemble(model.with_overrides(variant=name)), args.method)
         except RailstabError as exc:
             problems[name] = str(exc)
     report["variant_errors"] = problems

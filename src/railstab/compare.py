@@ -28,9 +28,7 @@ import numpy as np
 
 from .errors import RequestError
 from .model import Model, load_model
-from .modes import ModalAnalysis, analyse, modes, resolve_speed
-from .assembly import assemble
-from .formulation import formulate
+from .modes import ModalAnalysis, modes, resolve_speed
 
 __all__ = ["Comparison", "compare", "StiffLimit", "stiff_limit", "mac", "pair_modes", "MIN_MAC"]
 

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .assembly import assemble
-from .eigen import eig_lr, eigenvalue_derivatives, pick_eigenvectors
+from .eigen import eig_lr, pick_eigenvectors
 from .errors import RequestError
 from .formulation import Formulation, deflate, formulate
 from .labels import coordinate_scales, mode_label
@@ -201,12 +201,6 @@ class _Evaluator:
         self.count = 0
         self.minus_a1 = -form.inverse_speed   # A'(V) = -A1 / V^2
         self.scales = None
-
-    def full(self, speed: float):
-        """All eigenvalues, right and left vectors at ``speed`` (one dgeev)."""
-        self.count += 1
-        w, vr, vl = eig_lr(self.form.state_matrix(speed))
-        return w, vr, vl
 
     def sample(self, speed: float) -> _Sample:
         self.count += 1

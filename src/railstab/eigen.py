@@ -11,18 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import lapack
 
-__all__ = ["eig_lr", "complex_eigenvectors", "eigenvalue_derivatives"]
-
-
-def complex_eigenvectors(wi: np.ndarray, vr: np.ndarray) -> np.ndarray:
-    """Turn LAPACK's real storage of eigenvectors (a complex pair as two real columns) into complex columns."""
-    v = vr.astype(complex)
-    pos = np.flatnonzero(wi > 0)
-    if pos.size:
-        re, im = vr[:, pos], vr[:, pos + 1]
-        v[:, pos] = re + 1j * im
-        v[:, pos + 1] = re - 1j * im
-    return v
+__all__ = ["eig_lr", "pick_eigenvectors", "eigenvalue_derivatives"]
 
 
 def pick_eigenvectors(wi: np.ndarray, v: np.ndarray, columns: np.ndarray) -> np.ndarray:
@@ -57,7 +46,8 @@ def eig_lr(a: np.ndarray, raw: bool = False):
         raise np.linalg.LinAlgError(f"dgeev failed (info = {info})")
     if raw:  # (w, wi, vr, vl) with LAPACK's real storage, for pick_eigenvectors
         return wr + 1j * wi, wi, vr, vl
-    return wr + 1j * wi, complex_eigenvectors(wi, vr), complex_eigenvectors(wi, vl)
+    every = np.arange(wr.size)
+    return wr + 1j * wi, pick_eigenvectors(wi, vr, every), pick_eigenvectors(wi, vl, every)
 
 
 def eigenvalue_derivatives(inverse_speed: np.ndarray, speed: float, w, vr, vl) -> np.ndarray:

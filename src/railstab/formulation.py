@@ -25,7 +25,6 @@ dropped with a :class:`~railstab.errors.RailstabWarning`.
 
 from __future__ import annotations
 
-import math
 import warnings
 from dataclasses import dataclass, field
 
@@ -38,8 +37,8 @@ from .errors import RailstabWarning, RequestError
 
 __all__ = [
     "Formulation",
-    "ProjectorFormulation",
-    "NullspaceFormulation",
+    "deflate",
+    "zero_structure",
     "formulate",
     "independent_constraints",
     "zero_multiplicity",
@@ -400,12 +399,6 @@ def _check_finite(*mats) -> None:
                            "out of any physical range")
 
 
-def _reduced(sm: SystemMatrices, basis: np.ndarray):
-    n_ = basis
-    return _second_order(n_.T @ sm.mass @ n_, n_.T @ sm.damping @ n_,
-                         n_.T @ sm.creep_damping @ n_, n_.T @ sm.total_stiffness() @ n_)
-
-
 def _check_mass(sm: SystemMatrices) -> None:
     d = np.diag(sm.mass)
     if np.any(~(d > 0)):
@@ -447,11 +440,11 @@ def _formulate(sm: SystemMatrices, method: str = "projector") -> Formulation:
     lmat, names, dropped = _constraints(sm)
     n = sm.n
     basis = _null_basis(lmat, n)
-    nt = basis.T
-    zeros, ker_k, doubt = zero_structure(nt @ sm.mass @ basis, nt @ sm.damping @ basis, nt @ sm.creep_damping @ basis,
-                                         nt @ sm.total_stiffness() @ basis)
+    nt = basis.T   # the reduced matrices N^T X N, for the zero count and the null-space system
+    reduced = [nt @ x @ basis for x in (sm.mass, sm.damping, sm.creep_damping, sm.total_stiffness())]
+    zeros, ker_k, doubt = zero_structure(*reduced)
     if method == "nullspace":
-        r0, r1 = _reduced(sm, basis)
+        r0, r1 = _second_order(*reduced)
         _check_finite(r0, r1)
         out = Formulation("nullspace", sm, r0, r1, lmat, names, dropped, basis, zeros)
         out.stiffness_null, out.zero_count_doubtful = ker_k, doubt

@@ -12,7 +12,6 @@ The pipeline is ``load_model(path) -> Model``; everything downstream
 
 from __future__ import annotations
 
-import copy
 import difflib
 import fnmatch
 import math

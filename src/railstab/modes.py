@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .assembly import SystemMatrices, assemble
+from .assembly import assemble
 from .errors import RailstabWarning, RequestError
 from .formulation import Formulation, formulate
 from .labels import coordinate_scales, dominant_coordinates, mode_label
