@@ -21,13 +21,14 @@ The speed-independent parts are kept apart: F1 is F at V = 1 m/s.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from .errors import ModelError
-from .model import GROUND, Model
+from .model import GROUND, Connection, Model
 
-__all__ = ["SystemMatrices", "assemble", "point_jacobian"]
+__all__ = ["SystemMatrices", "Term", "assemble", "assembly_terms", "element_key", "point_jacobian", "MATRICES"]
 
 
 @dataclass
@@ -77,6 +78,32 @@ class SystemMatrices:
         return self.stiffness + self.creep_stiffness
 
 
+@dataclass(frozen=True)
+class Term:
+    """One term ``coefficient(fields) * pattern`` of an assembled matrix.
+
+    Attributes
+    ----------
+    matrix : str
+        ``"mass"``, ``"damping"``, ``"stiffness"``, ``"creep_damping"`` or ``"creep_stiffness"``.
+    element : str
+        The element whose fields the coefficient reads (:func:`element_key`).
+    fields : tuple of str
+        Those fields: ``mass``, ``yaw_inertia``, ``spin_inertia``, ``conicity``, ``f11``,
+        ``f22``, ``gravitational_lateral``, ``gravitational_yaw``, ``stiffness.DIR``, ``damping.DIR``.
+    coefficient : callable
+        Mapping of field values -> the coefficient (works on arrays of values as well).
+    pattern : ndarray (n, n)
+        The constant matrix multiplied by the coefficient.
+    """
+
+    matrix: str
+    element: str
+    fields: tuple[str, ...]
+    coefficient: Callable[[Mapping[str, Any]], Any]
+    pattern: np.ndarray = field(repr=False)
+
+
 def point_jacobian(model: Model, body: str, point: tuple[float, float],
                    index: dict[str, int] | None = None) -> np.ndarray:
     """The 3 x n matrix mapping q to the (x, y, yaw) displacement of a body point.
@@ -105,32 +132,72 @@ def point_jacobian(model: Model, body: str, point: tuple[float, float],
     return d
 
 
-def assemble(model: Model) -> SystemMatrices:
-    """Assemble M, B, C, F1, K and L of a validated model.
+def _values(element) -> dict:
+    """The scalar fields of a body, wheelset or connection, by the names terms use."""
+    if isinstance(element, Connection):
+        out = {f"stiffness.{d}": v for d, v in element.stiffness.items()}
+        out.update({f"damping.{d}": v for d, v in element.damping.items()})
+        return out
+    out = {"mass": element.mass, "yaw_inertia": element.yaw_inertia}
+    if element.is_wheelset:
+        out.update(spin_inertia=element.spin_inertia, conicity=element.conicity, f11=element.f11,
+                   f22=element.f22, gravitational_lateral=element.gravitational_lateral,
+                   gravitational_yaw=element.gravitational_yaw)
+    return out
 
-    Parameters
-    ----------
-    model : Model
+
+def element_key(element) -> str:
+    """``bodies[NAME]``, ``wheelsets[NAME]`` or ``connections[NAME]``: the prefix of the element's keys."""
+    if isinstance(element, Connection):
+        return f"connections[{element.name}]"
+    return f"{'wheelsets' if element.is_wheelset else 'bodies'}[{element.name}]"
+
+
+def _get(name):
+    return lambda v: v[name]
+
+
+def assembly_terms(model: Model) -> tuple[list[Term], np.ndarray, list[str]]:
+    """The matrices of a model as sums of terms, and its constraint rows.
+
+    Every entry of M, B, C, F1 and K is a sum of ``coefficient(fields) * pattern`` over
+    the :class:`Term` list: the coefficients read scalar fields of one element (masses,
+    stiffnesses, dampings, creep coefficients, conicity, gravitational stiffness), the
+    patterns only its geometry (attachment points, rolling radius, contact distance).
+    :func:`assemble` sums them; a design study re-evaluates only the coefficients of the
+    fields it varies (:mod:`railstab.parametric`).
 
     Returns
     -------
-    SystemMatrices
+    terms : list of Term
+    constraints : ndarray (m, n)
+        L, the rigid rows of the connections' D and the generic constraints.
+    constraint_names : list of str
     """
     coords = model.coordinates
     index = {c: i for i, c in enumerate(coords)}
     n = len(coords)
-    mass = np.zeros((n, n))
+    terms: list[Term] = []
+
+    def unit(j):
+        e = np.zeros(n)
+        e[j] = 1.0
+        return e
+
     for b in model.bodies:
+        key = element_key(b)
         for dof in b.dofs:
             j = index[f"{b.name}.{dof}"]
-            mass[j, j] = b.inertia(dof)
+            attr = {"x": "mass", "y": "mass", "yaw": "yaw_inertia", "spin": "spin_inertia"}[dof]
+            pattern = np.zeros((n, n))
+            pattern[j, j] = 1.0
+            terms.append(Term("mass", key, (attr,), _get(attr), pattern))
 
-    stiffness = np.zeros((n, n))
-    damping = np.zeros((n, n))
     rows: list[np.ndarray] = []
     names: list[str] = []
     axis = {"x": 0, "y": 1, "yaw": 2}
     for c in model.connections:
+        key = element_key(c)
         d = (point_jacobian(model, c.between[0], c.at[0], index)
              - point_jacobian(model, c.between[1], c.at[1], index))
         for direction, k in axis.items():
@@ -139,12 +206,11 @@ def assemble(model: Model) -> SystemMatrices:
                 rows.append(row.copy())
                 names.append(f"{c.name}.{direction}")
                 continue
-            kk = c.stiffness.get(direction, 0.0)
-            cc = c.damping.get(direction, 0.0)
-            if kk:
-                stiffness += kk * np.outer(row, row)
-            if cc:
-                damping += cc * np.outer(row, row)
+            pattern = np.outer(row, row)
+            for table, matrix in ((c.stiffness, "stiffness"), (c.damping, "damping")):
+                if direction in table:
+                    name = f"{matrix}.{direction}"
+                    terms.append(Term(matrix, key, (name,), _get(name), pattern))
     for con in model.constraints:
         row = np.zeros(n)
         for coord, coef in con.terms.items():
@@ -152,15 +218,12 @@ def assemble(model: Model) -> SystemMatrices:
         rows.append(row)
         names.append(con.name)
 
-    creep_damping = np.zeros((n, n))
-    creep_stiffness = np.zeros((n, n))
     for w in model.wheelsets:
-        r, s, lam = w.rolling_radius, w.half_contact_distance, w.conicity
-
-        def col(dof, _w=w):
-            return index.get(f"{_w.name}.{dof}")
-
-        jx, jy, jphi, jpsi = col("x"), col("y"), col("spin"), col("yaw")
+        key = element_key(w)
+        r, s = w.rolling_radius, w.half_contact_distance
+        jx, jy, jphi, jpsi = (index.get(f"{w.name}.{dof}") for dof in ("x", "y", "spin", "yaw"))
+        f11_damping, f22_damping = np.zeros((n, n)), np.zeros((n, n))
+        lateral_creep, yaw_creep = np.zeros((n, n)), np.zeros((n, n))
         for sign in (+1.0, -1.0):  # J = +1 left wheel (y = +s), J = -1 right wheel
             # velocity part of eps_x times V, and the virtual displacement of the contact point
             gx = np.zeros(n)
@@ -174,22 +237,54 @@ def assemble(model: Model) -> SystemMatrices:
             if jy is not None:
                 gy[jy] = 1.0
             # generalized force Q = -gx f11 eps_x - gy f22 eps_y, moved to the left-hand side
-            creep_damping += w.f11 * np.outer(gx, gx) + w.f22 * np.outer(gy, gy)
-            if jy is not None:
-                creep_stiffness[:, jy] += -w.f11 * sign * lam / r * gx
-            if jpsi is not None:
-                creep_stiffness[:, jpsi] += -w.f22 * gy
+            f11_damping += np.outer(gx, gx)
+            f22_damping += np.outer(gy, gy)
+            if jy is not None:          # eps_x = ... - J lambda y / r: f11 lambda / r times this
+                lateral_creep[:, jy] += -sign * gx
+            if jpsi is not None:        # eps_y = ... - psi: f22 times this
+                yaw_creep[:, jpsi] += -gy
+        terms.append(Term("creep_damping", key, ("f11",), _get("f11"), f11_damping))
+        terms.append(Term("creep_damping", key, ("f22",), _get("f22"), f22_damping))
         if jy is not None:
-            creep_stiffness[jy, jy] += w.gravitational_lateral
+            terms.append(Term("creep_stiffness", key, ("f11", "conicity"),
+                              lambda v, _r=r: v["f11"] * v["conicity"] / _r, lateral_creep))
+            terms.append(Term("creep_stiffness", key, ("gravitational_lateral",), _get("gravitational_lateral"),
+                              np.outer(unit(jy), unit(jy))))
         if jpsi is not None:
-            creep_stiffness[jpsi, jpsi] += w.gravitational_yaw
-
+            terms.append(Term("creep_stiffness", key, ("f22",), _get("f22"), yaw_creep))
+            terms.append(Term("creep_stiffness", key, ("gravitational_yaw",), _get("gravitational_yaw"),
+                              np.outer(unit(jpsi), unit(jpsi))))
     constraints = np.array(rows) if rows else np.zeros((0, n))
-    for label, mat in (("M", mass), ("C", stiffness), ("B", damping), ("F", creep_damping),
-                       ("K", creep_stiffness), ("L", constraints)):
-        if not np.all(np.isfinite(mat)):
-            raise ModelError(f"the matrix {label} overflows: a value of the model is out of any physical range",
+    return terms, constraints, names
+
+
+#: The matrices that terms add to, in SystemMatrices' order.
+MATRICES = ("mass", "damping", "stiffness", "creep_damping", "creep_stiffness")
+
+
+def assemble(model: Model) -> SystemMatrices:
+    """Assemble M, B, C, F1, K and L of a validated model (the sum of :func:`assembly_terms`).
+
+    Parameters
+    ----------
+    model : Model
+
+    Returns
+    -------
+    SystemMatrices
+    """
+    coords = model.coordinates
+    n = len(coords)
+    terms, constraints, names = assembly_terms(model)
+    values = {element_key(e): _values(e) for e in list(model.bodies) + list(model.connections)}
+    mats = {m: np.zeros((n, n)) for m in MATRICES}
+    for t in terms:
+        mats[t.matrix] += t.coefficient(values[t.element]) * t.pattern
+    labels = {"mass": "M", "stiffness": "C", "damping": "B", "creep_damping": "F", "creep_stiffness": "K"}
+    for m in MATRICES:
+        if not np.all(np.isfinite(mats[m])):
+            raise ModelError(f"the matrix {labels[m]} overflows: a value of the model is out of any physical range",
                              model.source)
-    return SystemMatrices(coordinates=coords, mass=mass, damping=damping, stiffness=stiffness,
-                          creep_damping=creep_damping, creep_stiffness=creep_stiffness,
-                          constraints=constraints, constraint_names=names)
+    if not np.all(np.isfinite(constraints)):
+        raise ModelError("the matrix L overflows: a value of the model is out of any physical range", model.source)
+    return SystemMatrices(coordinates=coords, constraints=constraints, constraint_names=names, **mats)

@@ -314,6 +314,21 @@ def _hermite_root(v0, v1, r0, r1, d0, d1) -> float:
     return v0 + min(roots) * (v1 - v0)
 
 
+def hermite_bracket_root(v0, v1, r0, r1, d0, d1, steps: int = 48):
+    """A root in [v0, v1] of the cubic Hermite interpolant of (r0, d0) and (r1, d1), r0 <= 0 < r1,
+    by bisection on the cubic (element-wise for arrays)."""
+    h = v1 - v0
+    m0, m1 = d0 * h, d1 * h
+    c2 = 3.0 * (r1 - r0) - 2.0 * m0 - m1
+    c3 = 2.0 * (r0 - r1) + m0 + m1
+    lo, hi = np.zeros_like(h), np.ones_like(h)
+    for _ in range(steps):
+        t = 0.5 * (lo + hi)
+        up = r0 + t * (m0 + t * (c2 + t * c3)) > 0
+        hi, lo = np.where(up, t, hi), np.where(up, lo, t)
+    return v0 + 0.5 * (lo + hi) * h
+
+
 def _neutral(p: complex) -> bool:
     return abs(p.real) <= NEUTRAL_TOL * abs(p)
 
@@ -423,6 +438,14 @@ def _locate_max(ev: _Evaluator, a: _Sample, b: _Sample, tol: float) -> Crossing:
         v = max(v, hi - gb / db)
     if not lo < v < hi:
         v = 0.5 * (lo + hi)
+    # better: the root of the cubic Hermite interpolant of the crossing mode (its partner at a)
+    ja = next((i for i, j in _match(a, b) if j == kb), None)
+    if ja is not None:
+        ma, dja = float(_margins(a.eigenvalues[ja:ja + 1])[0]), float(a.derivatives[ja].real)
+        if ma <= 0 and math.isfinite(dja) and math.isfinite(db):
+            vh = float(hermite_bracket_root(lo, hi, ma, gb, dja, db))
+            if lo < vh < hi:
+                v = vh
     best, kbest = b, kb       # the unstable end of the bracket and its most unstable eigenvalue
     newton_step = None
     for _ in range(MAX_ITER):

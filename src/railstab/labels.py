@@ -18,7 +18,8 @@ import numpy as np
 
 from .model import GROUND, Model
 
-__all__ = ["coordinate_scales", "mode_label", "dominant_coordinates", "SHARE", "MAX_GROUPS"]
+__all__ = ["coordinate_scales", "wheelset_yaw_scale", "label_groups", "mode_label", "dominant_coordinates", "SHARE",
+           "MAX_GROUPS"]
 
 SHARE = 0.4
 MAX_GROUPS = 3
@@ -26,6 +27,16 @@ MAX_GROUPS = 3
 _WORDS_BODY = {"x": "longitudinal", "y": "sway", "yaw": "yaw"}
 _WORDS_WHEELSET = {"x": "longitudinal", "y": "sway", "spin": "spin", "yaw": "hunting"}
 _ORDER = {"y": 0, "yaw": 1, "x": 2, "spin": 3}
+
+
+def wheelset_yaw_scale(rolling_radius, half_contact_distance, conicity):
+    """The kinematic length sqrt(r s / lambda) of a wheelset's yaw (s when lambda = 0), m;
+    element-wise for arrays."""
+    lam = np.asarray(conicity, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(lam > 0, np.sqrt(rolling_radius * half_contact_distance / np.where(lam > 0, lam, 1.0)),
+                       half_contact_distance)
+    return float(out) if out.ndim == 0 else out
 
 
 def coordinate_scales(model: Model) -> np.ndarray:
@@ -43,9 +54,7 @@ def coordinate_scales(model: Model) -> np.ndarray:
             elif d == "spin":
                 scales.append(b.rolling_radius)
             elif b.is_wheelset:
-                lam = b.conicity
-                scales.append(math.sqrt(b.rolling_radius * b.half_contact_distance / lam) if lam > 0
-                              else b.half_contact_distance)
+                scales.append(wheelset_yaw_scale(b.rolling_radius, b.half_contact_distance, b.conicity))
             else:
                 scales.append(reach.get(b.name) or 1.0)
     return np.array(scales)
@@ -65,31 +74,51 @@ def dominant_coordinates(model: Model, shape: np.ndarray, scales: np.ndarray | N
     return [coords[i] for i in order if amp[i] >= share * top]
 
 
-def mode_label(model: Model, shape: np.ndarray, scales: np.ndarray | None = None) -> str:
-    """A plain label of a mode shape gamma (complex, one entry per coordinate)."""
-    if scales is None:
-        scales = coordinate_scales(model)
-    amp = np.abs(shape) * scales
-    top = amp.max() if amp.size else 0.0
-    if top == 0.0 or not np.isfinite(top):
-        return "no motion"
-    groups: dict[str, dict[str, float]] = {}
-    wheelset_group: dict[str, bool] = {}
-    i = 0
+def label_groups(model: Model) -> tuple[list[str], list[int], list[str], list[bool]]:
+    """The body groups of mode labels: per coordinate its group index and dof, and per group
+    its label and whether it is a wheelset group (computed once per model by callers that
+    label many shapes)."""
+    names: list[str] = []
+    wheelset: list[bool] = []
+    of: list[int] = []
+    dofs: list[str] = []
     for b in model.bodies:
         for d in b.dofs:
             lab = b.label_of(d)
-            g = groups.setdefault(lab, {})
-            g[d] = max(g.get(d, 0.0), amp[i])
-            wheelset_group[lab] = b.is_wheelset
-            i += 1
-    ranked = sorted(groups.items(), key=lambda kv: -max(kv[1].values()))
+            if lab not in names:
+                names.append(lab)
+                wheelset.append(b.is_wheelset)
+            g = names.index(lab)
+            wheelset[g] = b.is_wheelset
+            of.append(g)
+            dofs.append(d)
+    return dofs, of, names, wheelset
+
+
+def mode_label(model: Model, shape: np.ndarray, scales: np.ndarray | None = None, groups=None) -> str:
+    """A plain label of a mode shape gamma (complex, one entry per coordinate).
+
+    ``scales`` (:func:`coordinate_scales`) and ``groups`` (:func:`label_groups`) may be
+    given when many shapes of one model are labelled."""
+    if scales is None:
+        scales = coordinate_scales(model)
+    dofs, of, names, wheelset = groups if groups is not None else label_groups(model)
+    amp_array = np.abs(shape) * scales
+    top = float(amp_array.max()) if amp_array.size else 0.0
+    amp = amp_array.tolist()
+    if top == 0.0 or not math.isfinite(top):
+        return "no motion"
+    per: list[dict[str, float]] = [{} for _ in names]
+    for a, g, d in zip(amp, of, dofs):
+        got = per[g]
+        got[d] = max(got.get(d, 0.0), a)
+    ranked = sorted(range(len(names)), key=lambda g: -max(per[g].values()))
     parts = []
-    for label, dofs in ranked[:MAX_GROUPS]:
-        big = [d for d, a in dofs.items() if a >= SHARE * top]
+    for g in ranked[:MAX_GROUPS]:
+        big = [d for d, a in per[g].items() if a >= SHARE * top]
         if not big:
             continue
-        words = _WORDS_WHEELSET if wheelset_group[label] else _WORDS_BODY
+        words = _WORDS_WHEELSET if wheelset[g] else _WORDS_BODY
         big.sort(key=lambda d: _ORDER[d])
-        parts.append(f"{label} " + " and ".join(words[d] for d in big))
+        parts.append(f"{names[g]} " + " and ".join(words[d] for d in big))
     return ", ".join(parts)

@@ -218,6 +218,8 @@ class Model:
     raw: dict = field(default_factory=dict, repr=False)
     #: The overrides applied at load time (``--set``), kept so that :meth:`with_overrides` adds to them.
     overrides: list = field(default_factory=list, repr=False)
+    #: Every key resolved to a number -> the parameters its value went through, with their signs.
+    references: dict = field(default_factory=dict, repr=False)
 
     @property
     def wheelsets(self) -> list[Wheelset]:
@@ -408,21 +410,33 @@ def _apply_variant(raw: dict, variant: str, source: str) -> list[tuple[str, str]
 
 # --------------------------------------------------------------------------- validation
 class _Resolver:
-    """Turns raw values into SI floats, following parameter names (with cycle detection)."""
+    """Turns raw values into SI floats, following parameter names (with cycle detection).
+
+    It remembers, for every key it resolved, the parameters the value went through and
+    the sign each one enters with (``"-name"``): ``references[key] = [(name, sign), ...]``.
+    Design studies use this to know which fields a parameter sets (:mod:`railstab.parametric`).
+    """
 
     def __init__(self, params: Mapping[str, Any], source: str):
         self.params = dict(params)
         self.source = source
+        self.references: dict[str, list[tuple[str, float]]] = {}
 
-    def __call__(self, value: Any, dimension: str, key: str, _chain: tuple[str, ...] = ()) -> float:
+    def __call__(self, value: Any, dimension: str, key: str, _chain: tuple[str, ...] = (),
+                 _sign: float = 1.0, _field: str | None = None) -> float:
+        field_key = key if _field is None else _field
+        if _field is None:
+            self.references[field_key] = []
         if isinstance(value, str) and value.strip().startswith("-") and value.strip()[1:].strip() in self.params:
-            return -self(value.strip()[1:].strip(), dimension, key, _chain)   # "-s1": minus a parameter
+            # "-s1": minus a parameter
+            return -self(value.strip()[1:].strip(), dimension, key, _chain, -_sign, field_key)
         if isinstance(value, str) and value.strip() in self.params:
             name = value.strip()
             if name in _chain:
                 cycle = " -> ".join(_chain + (name,))
                 raise ModelError(f"parameter refers to itself ({cycle})", self.source, f"parameters.{_chain[0]}")
-            return self(self.params[name], dimension, f"parameters.{name}", _chain + (name,))
+            self.references[field_key].append((name, _sign))
+            return self(self.params[name], dimension, f"parameters.{name}", _chain + (name,), _sign, field_key)
         if isinstance(value, str):
             try:
                 return to_si(value, dimension, source=self.source, key=key)
@@ -812,7 +826,8 @@ def _validate(data: dict, original: dict, source: str, variant: str | None, orig
                 for k, v in data.get("variants", {}).items()}
     return Model(name=str(name), source=source, variant=variant, speed=speed, bodies=bodies,
                  connections=connections, constraints=constraints, variants=variants,
-                 parameters=dict(params), description=str(meta.get("description", "")), raw=original)
+                 parameters=dict(params), description=str(meta.get("description", "")), raw=original,
+                 references=res.references)
 
 
 def _copy_tree(node):

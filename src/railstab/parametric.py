@@ -1,0 +1,354 @@
+"""A model as a function of a few of its parameters, formulated for many points at once.
+
+A design study changes a handful of values (a stiffness, the conicity) at thousands of
+points.  Rebuilding and validating the model, assembling and formulating it at every
+point costs milliseconds of Python; here it is done once:
+
+* the study's names (parameters or key paths, as with ``--set``) are traced to the fields
+  of the model they set (``Model.references``: the resolver records which parameters
+  every value went through, with their signs);
+* when each of those fields is a scalar that enters the matrices only as a coefficient
+  (masses, inertias, stiffnesses and dampings of connections, the conicity, creep
+  coefficients given as f11 and f22, gravitational stiffness: see
+  :func:`railstab.assembly.assembly_terms`), the matrices at a point are the fixed terms
+  plus the varying terms' coefficients at that point times their patterns, for all points
+  in one matrix product;
+* L does not change, so the null-space basis is shared; the zero count and the deflated
+  state matrices (:func:`railstab.formulation.zero_structure`, :func:`~railstab.formulation.deflate`)
+  are computed for all points with stacked LAPACK calls.
+
+Points this cannot take (a value the model's validation might refuse, a different number
+of zero eigenvalues, a non-finite matrix) are left to the one-point path, which reports
+them exactly as a plain rebuild would.  Names that set any other field (a geometry, a
+creep coefficient derived from Hertz contact, a constraint) make the whole study use the
+one-point path (:class:`NotParametric`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import warnings
+
+import numpy as np
+
+from .assembly import MATRICES, _values, assembly_terms, element_key
+from .formulation import ZERO_RANK_TOL, _constraints, _null_basis
+from .model import Connection, Model, _apply_override, _copy_tree
+
+__all__ = ["ParametricSystem", "NotParametric", "SUPPORTED_FIELDS", "batch_formulation", "critical_speeds"]
+
+#: Key suffixes of the fields a study can vary on the fast path -> the field name of
+#: assembly terms, and the condition a valid value meets (the model's own validation
+#: refuses nothing that meets it; values that do not are sent to the one-point path).
+SUPPORTED_FIELDS = {
+    "bodies": {"mass": ("mass", "positive"), "yaw_inertia": ("yaw_inertia", "positive")},
+    "wheelsets": {"mass": ("mass", "positive"), "yaw_inertia": ("yaw_inertia", "positive"),
+                  "spin_inertia": ("spin_inertia", "positive"), "conicity": ("conicity", "nonnegative"),
+                  "creep.f11": ("f11", "positive"), "creep.f22": ("f22", "positive"),
+                  "gravitational_stiffness.lateral": ("gravitational_lateral", "any"),
+                  "gravitational_stiffness.yaw": ("gravitational_yaw", "any")},
+    "connections": {f"{kind}.{d}": (f"{kind}.{d}", "nonnegative")
+                    for kind in ("stiffness", "damping") for d in ("x", "y", "yaw")},
+}
+
+_KEY_RE = re.compile(r"^(bodies|wheelsets|connections)\[([^\]]+)\]\.(.+)$")
+
+
+class NotParametric(Exception):
+    """The study's names set a field that is not a coefficient of the matrices (the reason)."""
+
+
+def _fields_of(model: Model, name: str) -> list[tuple[str, float]]:
+    """The field keys a study name sets, each with the sign the value enters with."""
+    try:
+        keys = _apply_override(_copy_tree(model.raw), name, 0.0, "study")
+    except Exception as exc:  # noqa: BLE001 - the one-point path reports it
+        raise NotParametric(f"{name}: {exc}") from None
+    out: list[tuple[str, float]] = []
+    for key in keys:
+        if key.startswith("parameters."):
+            pname = key.split(".", 1)[1]
+            for field_key, refs in model.references.items():
+                for ref, sign in refs:
+                    if ref == pname:
+                        out.append((field_key, sign))
+                        break
+        elif key in model.references:
+            out.append((key, 1.0))
+        else:
+            raise NotParametric(f"{name} sets {key}, which the model does not read as a number")
+    return out
+
+
+class ParametricSystem:
+    """The matrices of ``model`` as functions of the values of ``names``.
+
+    Parameters
+    ----------
+    model : Model
+        The study's base model (variant and ``--set`` applied).
+    names : list of str
+        Parameter names or key paths.
+
+    Raises
+    ------
+    NotParametric
+        When a name sets a field that is not a coefficient of the matrices.
+    """
+
+    def __init__(self, model: Model, names):
+        self.model, self.names = model, list(names)
+        elements = {element_key(e): e for e in list(model.bodies) + list(model.connections)}
+        self.elements = elements
+        # (element key, field, sign, name index) of every field the study sets
+        self.settings: list[tuple[str, str, float, int, str]] = []
+        seen: dict[str, str] = {}
+        for i, name in enumerate(self.names):
+            for key, sign in _fields_of(model, name):
+                if key in seen:
+                    raise NotParametric(f"{key} is set by both {seen[key]} and {name}")
+                seen[key] = name
+                m = _KEY_RE.match(key)
+                kind = SUPPORTED_FIELDS.get(m.group(1), {}).get(m.group(3)) if m else None
+                if kind is None or f"{m.group(1)}[{m.group(2)}]" not in elements:
+                    raise NotParametric(f"{name} sets {key}, which is not a coefficient of the matrices")
+                self.settings.append((f"{m.group(1)}[{m.group(2)}]", kind[0], sign, i, kind[1]))
+        terms, lmat, lnames = assembly_terms(model)
+        varied = {(e, f) for e, f, _, _, _ in self.settings}
+        self.base_values = {k: _values(e) for k, e in elements.items()}
+        n = len(model.coordinates)
+        fixed = {mname: np.zeros((n, n)) for mname in MATRICES}
+        self.terms = []
+        for t in terms:
+            if any((t.element, f) in varied for f in t.fields):
+                self.terms.append(t)
+            else:
+                fixed[t.matrix] += t.coefficient(self.base_values[t.element]) * t.pattern
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            kept, _, _ = _constraints(_Constraints(lmat, lnames))
+        self.basis = _null_basis(kept, n)
+        nb = self.basis
+        self.fixed = {mname: nb.T @ x @ nb for mname, x in fixed.items()}
+        self.patterns = {mname: np.array([nb.T @ t.pattern @ nb for t in self.terms if t.matrix == mname])
+                         for mname in MATRICES}
+        self._scales = None
+
+    def _field_values(self, points: np.ndarray) -> tuple[dict, np.ndarray]:
+        """Per element, its field values at every point (arrays for the varied fields), and
+        the points whose values the model's validation certainly accepts."""
+        values = {k: dict(v) for k, v in self.base_values.items()}
+        ok = np.all(np.isfinite(points), axis=1)
+        for ekey, fname, sign, i, rule in self.settings:
+            x = sign * points[:, i]
+            values[ekey][fname] = x
+            if rule == "positive":
+                ok &= x > 0
+            elif rule == "nonnegative":
+                ok &= x >= 0
+        return values, ok
+
+    def reduced_matrices(self, points) -> tuple[dict, np.ndarray]:
+        """N^T X N of M, B, C, F1, K at every point, shape (P, k, k) each, and the valid points."""
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        values, ok = self._field_values(points)
+        npts = points.shape[0]
+        out = {}
+        for mname in MATRICES:
+            coefs = [np.broadcast_to(np.asarray(t.coefficient(values[t.element]), dtype=float), (npts,))
+                     for t in self.terms if t.matrix == mname]
+            base = np.broadcast_to(self.fixed[mname], (npts,) + self.fixed[mname].shape)
+            if coefs:
+                with np.errstate(all="ignore"):
+                    out[mname] = base + np.einsum("pt,tij->pij", np.stack(coefs, axis=1), self.patterns[mname])
+            else:
+                out[mname] = base
+        with np.errstate(all="ignore"):
+            ok &= np.all(np.isfinite(np.stack([out[m] for m in MATRICES], axis=1)), axis=(1, 2, 3))
+        return out, ok
+
+    def coordinate_scales(self, points) -> np.ndarray:
+        """The lengths of :func:`railstab.labels.coordinate_scales` at every point, (P, n)."""
+        from .labels import coordinate_scales, wheelset_yaw_scale
+
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        if self._scales is None:
+            self._scales = coordinate_scales(self.model)
+        out = np.tile(self._scales, (points.shape[0], 1))
+        index = {c: i for i, c in enumerate(self.model.coordinates)}
+        for ekey, fname, sign, i, _ in self.settings:
+            w = self.elements[ekey]
+            if fname == "conicity" and f"{w.name}.yaw" in index:
+                out[:, index[f"{w.name}.yaw"]] = wheelset_yaw_scale(w.rolling_radius, w.half_contact_distance,
+                                                                    sign * points[:, i])
+        return out
+
+    def model_at(self, point) -> Model:
+        """The model at one point (its elements with the point's values; for labels)."""
+        changed: dict[str, dict] = {}
+        for ekey, fname, sign, i, _ in self.settings:
+            changed.setdefault(ekey, {})[fname] = sign * float(point[i])
+        if not changed:
+            return self.model
+
+        def new(e):
+            ch = changed.get(element_key(e))
+            if not ch:
+                return e
+            if isinstance(e, Connection):
+                kw = {"stiffness": dict(e.stiffness), "damping": dict(e.damping)}
+                for f, v in ch.items():
+                    kind, d = f.split(".")
+                    kw[kind][d] = v
+                return dataclasses.replace(e, **kw)
+            return dataclasses.replace(e, **ch)
+
+        return dataclasses.replace(self.model, bodies=[new(b) for b in self.model.bodies],
+                                   connections=[new(c) for c in self.model.connections])
+
+
+class _Constraints:   # what formulation._constraints reads of SystemMatrices
+    def __init__(self, constraints, names):
+        self.constraints, self.constraint_names = constraints, names
+
+
+def batch_formulation(mass, damping, creep, stiffness, valid=None, tol: float = ZERO_RANK_TOL):
+    """Deflated null-space state matrices of many reduced systems at once.
+
+    The zero count of :func:`railstab.formulation.zero_structure` (d = dim ker K~, plus
+    d - rank T) and the deflation of :func:`railstab.formulation.deflate`, with stacked
+    Cholesky, SVD and QR calls.  The systems must share one structure to be stacked: the
+    most common (d, zeros) among the valid ones is taken, the others are marked not valid.
+
+    Parameters
+    ----------
+    mass, damping, creep, stiffness : ndarray (P, k, k)
+        Reduced M_r, B_r, F1_r and C_r + K_r.
+    valid : ndarray of bool (P,), optional
+
+    Returns
+    -------
+    constant, inverse_speed : ndarray (P, S, S)
+        A0 and A1 (meaningful where ``valid``).
+    cluster : int
+        Zero eigenvalues left in A (the same for every valid system).
+    valid : ndarray of bool (P,)
+    doubtful : ndarray of bool (P,)
+        A rank decision of the zero count was close to its tolerance.
+    """
+    npts, k = mass.shape[0], mass.shape[1]
+    valid = np.ones(npts, dtype=bool) if valid is None else valid.copy()
+    eye = np.eye(k)
+    safe = np.where(valid[:, None, None], mass, eye)    # invalid points get a harmless mass
+    try:
+        lm = np.linalg.cholesky(safe)
+    except np.linalg.LinAlgError:
+        # some mass matrix is not positive definite: find which, one by one (rare)
+        for i in np.flatnonzero(valid):
+            try:
+                np.linalg.cholesky(mass[i])
+            except np.linalg.LinAlgError:
+                valid[i] = False
+        safe = np.where(valid[:, None, None], mass, eye)
+        lm = np.linalg.cholesky(safe)
+    sub = lambda x: np.where(valid[:, None, None], x, 0.0)  # noqa: E731
+
+    def scaled(x):
+        return np.linalg.solve(lm, np.linalg.solve(lm, x).transpose(0, 2, 1)).transpose(0, 2, 1)
+
+    from .formulation import ZERO_DOUBT
+
+    kt = scaled(sub(stiffness))
+    u, sv, vh = np.linalg.svd(kt)
+    smax = sv[:, 0]
+    thresh = tol * smax
+    null = np.where(smax[:, None] > 0, sv <= thresh[:, None], True)
+    doubt = np.any((sv > thresh[:, None]) & (sv <= ZERO_DOUBT * thresh[:, None]), axis=1)
+    d_all = null.sum(axis=1)
+    rank_t = np.zeros(npts, dtype=int)
+    # T = W0^H D~ U0 per point, for each distinct d (usually one)
+    for d in np.unique(d_all[valid]):
+        sel = np.flatnonzero(valid & (d_all == d))
+        if d == 0 or not sel.size:
+            continue
+        u0 = vh[sel, k - d:, :].transpose(0, 2, 1)
+        w0 = u[sel, :, k - d:]
+        for v in (1.0, 100.0):
+            dt = np.linalg.solve(lm[sel], np.linalg.solve(lm[sel], damping[sel] + creep[sel] / v)
+                                 .transpose(0, 2, 1)).transpose(0, 2, 1)
+            t = w0.transpose(0, 2, 1) @ dt @ u0
+            scale = np.linalg.norm(dt, 2, axis=(1, 2))
+            st = np.linalg.svd(t, compute_uv=False)
+            big = st > (tol * scale)[:, None]
+            rank_t[sel] = np.maximum(rank_t[sel], np.where(scale > 0, big.sum(axis=1), 0))
+            doubt[sel] |= np.any(big & (st <= (ZERO_DOUBT * tol * scale)[:, None]), axis=1)
+    zeros_all = 2 * d_all - rank_t
+    if not valid.any():
+        return np.zeros((npts, 0, 0)), np.zeros((npts, 0, 0)), 0, valid, doubt
+    pairs, counts = np.unique(np.stack([d_all[valid], zeros_all[valid]], axis=1), axis=0, return_counts=True)
+    d_ref, zeros_ref = (int(x) for x in pairs[np.argmax(counts)])
+    valid &= (d_all == d_ref) & (zeros_all == zeros_ref)
+    safe = np.where(valid[:, None, None], mass, eye)
+    rhs = np.concatenate([sub(damping), sub(creep), sub(stiffness)], axis=2)
+    sol = np.linalg.solve(safe, rhs)
+    size = 2 * k - d_ref
+    a0 = np.zeros((npts, size, size))
+    a1 = np.zeros((npts, size, size))
+    a0[:, :k, :k] = -sol[:, :, :k]
+    a1[:, :k, :k] = -sol[:, :, k:2 * k]
+    if d_ref:
+        u0 = vh[:, k - d_ref:, :].transpose(0, 2, 1)
+        ker, _ = np.linalg.qr(np.linalg.solve(lm.transpose(0, 2, 1), u0))
+        q, _ = np.linalg.qr(np.concatenate([ker, np.broadcast_to(eye, (npts, k, k))], axis=2))
+        w1 = q[:, :, d_ref:k]
+        a0[:, :k, k:] = -sol[:, :, 2 * k:] @ w1
+        a0[:, k:, :k] = w1.transpose(0, 2, 1)
+    else:
+        a0[:, :k, k:] = -sol[:, :, 2 * k:]
+        a0[:, k:, :k] = eye
+    valid &= np.all(np.isfinite(a0), axis=(1, 2)) & np.all(np.isfinite(a1), axis=(1, 2))
+    return a0, a1, zeros_ref - d_ref, valid, doubt
+
+
+def critical_speeds(system: ParametricSystem, points, vmin: float, vmax: float, tol: float = 1e-6) -> list:
+    """Critical speeds at many points of a parametric system (the study fast path).
+
+    Returns
+    -------
+    list
+        Per point, a dict with ``critical_speed`` (m/s or None), ``frequency_hz``, ``label``
+        and ``status``; or None where the point needs the one-point path (see the module).
+    """
+    import math
+
+    from .critical_batch import batch_critical_speeds
+    from .labels import label_groups, mode_label
+    from .modes import normalise_shape
+
+    points = np.atleast_2d(np.asarray(points, dtype=float))
+    red, ok = system.reduced_matrices(points)
+    a0, a1, cluster, ok, doubt = batch_formulation(red["mass"], red["damping"], red["creep_damping"],
+                                                   red["stiffness"] + red["creep_stiffness"], ok)
+    ok &= ~doubt
+    idx = np.flatnonzero(ok)
+    out: list = [None] * points.shape[0]
+    if not idx.size:
+        return out
+    res = batch_critical_speeds(a0[idx], a1[idx], cluster, vmin, vmax, tol)
+    k = system.basis.shape[1]
+    groups = label_groups(system.model)
+    scales = system.coordinate_scales(points[idx])
+    for t, i in enumerate(idx):
+        st = res.status[t]
+        rec = {"critical_speed": None, "frequency_hz": None, "label": "", "status": st}
+        if st in ("ok", "unstable-at-low-end"):
+            gamma = normalise_shape(system.basis @ res.vector[t, :k])
+            rec["label"] = mode_label(system.model, gamma, scales[t], groups)
+            rec["frequency_hz"] = abs(res.eigenvalue[t].imag) / (2 * math.pi)
+            if st == "ok":
+                rec["critical_speed"] = float(res.speed[t])
+        elif st.startswith("error"):
+            continue     # left to the one-point path, which reports it in its own words
+        out[i] = rec
+    return out
