@@ -4,9 +4,10 @@ In the same run, on the same sampled points (Sobol', conicity and the lateral sp
 stiffness):
 
 * a plain loop over the one-call API: ``critical_speed(load_model(..., overrides=...))``;
-* ``run_study`` in process (one worker), on the local process pool (two workers), and on a
-  local Dask cluster of one and of two workers (scheduler and workers started here on
-  loopback, as a user would with Dask's own commands).
+* ``run_study`` in process rebuilding the model at every point (``fast=False``);
+* ``run_study`` on the parametric fast path in process (one worker), on the local process
+  pool (two workers), and on a local Dask cluster of one and of two workers (scheduler and
+  workers started here on loopback, as a user would with Dask's own commands).
 
 Run:  python bench/bench_study.py [--points N]
 """
@@ -25,6 +26,7 @@ from railstab.critical import critical_speed
 from railstab.study import parse_sample, run_study, sample_points
 
 MODEL, VARIANT, VMIN, VMAX = "paper-18-100", "SAJ", 1.0, 100.0
+CHUNK = 256
 
 
 def free_port():
@@ -75,17 +77,19 @@ def main():
     rows.append(("plain loop over critical_speed(load_model(...))", 1, 1 / t_loop))
 
     ref = None
-    for label, kw, workers in [("run_study in process", {"workers": 1}, 1),
-                               ("run_study on the local process pool", {"workers": 2}, 2)]:
+    for label, kw, workers in [("run_study in process, model rebuilt per point", {"workers": 1, "fast": False}, 1),
+                               ("run_study in process (fast path)", {"workers": 1}, 1),
+                               ("run_study on the local process pool (fast path)", {"workers": 2}, 2)]:
         t0 = time.perf_counter()
-        st = run_study(MODEL, names, pts, VMIN, VMAX, variant=VARIANT, chunk=32, **kw)
+        st = run_study(MODEL, names, pts, VMIN, VMAX, variant=VARIANT, chunk=CHUNK, **kw)
         dt = time.perf_counter() - t0
         rows.append((label, workers, len(pts) / dt))
         vc = st.critical_speeds
+        # every path locates a sign change of max Re p within the tolerance (1e-6)
+        assert np.allclose(vc[:n_loop], loop, rtol=2e-6, equal_nan=True)
         if ref is None:
             ref = vc
-            assert np.allclose(vc[:n_loop], loop, rtol=1e-9, equal_nan=True)
-        assert np.array_equal(vc, ref, equal_nan=True)
+        assert np.allclose(vc, ref, rtol=2e-6, equal_nan=True)
     try:
         import distributed  # noqa: F401
     except ImportError:
@@ -96,17 +100,17 @@ def main():
             try:
                 run_study(MODEL, names, pts[:8], VMIN, VMAX, variant=VARIANT, scheduler=address, chunk=4)  # warm up
                 t0 = time.perf_counter()
-                st = run_study(MODEL, names, pts, VMIN, VMAX, variant=VARIANT, scheduler=address, chunk=32)
+                st = run_study(MODEL, names, pts, VMIN, VMAX, variant=VARIANT, scheduler=address, chunk=CHUNK)
                 dt = time.perf_counter() - t0
             finally:
                 stop(procs)
-            assert np.array_equal(st.critical_speeds, ref, equal_nan=True)
-            rows.append(("run_study on a local Dask cluster", workers, len(pts) / dt))
+            assert np.allclose(st.critical_speeds, ref, rtol=2e-6, equal_nan=True)
+            rows.append(("run_study on a local Dask cluster (fast path)", workers, len(pts) / dt))
     print(f"{args.points} critical speeds of {MODEL} {VARIANT} ({VMIN:g}-{VMAX:g} m/s, tol 1e-6), "
           f"{os.cpu_count()} cores")
-    print(f"{'execution':<50} {'workers':>7} {'per second':>11} {'100 000 in':>11}")
+    print(f"{'execution':<52} {'workers':>7} {'per second':>11} {'100 000 in':>11}")
     for label, w, rate in rows:
-        print(f"{label:<50} {w:>7d} {rate:>11.0f} {1e5 / rate:>9.0f} s")
+        print(f"{label:<52} {w:>7d} {rate:>11.0f} {1e5 / rate:>9.0f} s")
 
 
 if __name__ == "__main__":

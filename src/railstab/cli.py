@@ -134,7 +134,7 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--resume", action="store_true", help="continue an interrupted study in --output")
     st.add_argument("--workers", type=int, help="local processes (default: the cores, for large studies)")
     st.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed cluster (tcp://host:port)")
-    st.add_argument("--chunk", type=int, default=64, help="points per chunk (default 64)")
+    st.add_argument("--chunk", type=int, default=256, help="points per chunk (default 256)")
     st.add_argument("--plot", metavar="FILE", help="V_c against a parameter, a contour map over two, or "
                     "histogram and CDF (png, svg, pdf)")
 

@@ -186,8 +186,31 @@ def _base(source, variant, overrides):
     return _BASE_CACHE[key]
 
 
-def evaluate_points(source, variant, overrides, names, points, vmin, vmax, tol=1e-6, first_index=0):
+_SYSTEM_CACHE: dict = {}
+
+
+def _system(base, names):
+    """The study's :class:`~railstab.parametric.ParametricSystem`, or None when its names set
+    fields that are not coefficients of the matrices (then every point is rebuilt)."""
+    from .parametric import NotParametric, ParametricSystem
+
+    key = (id(base), tuple(names))
+    if key not in _SYSTEM_CACHE or _SYSTEM_CACHE[key][0] is not base:
+        _SYSTEM_CACHE.clear()
+        try:
+            _SYSTEM_CACHE[key] = (base, ParametricSystem(base, names))
+        except NotParametric:
+            _SYSTEM_CACHE[key] = (base, None)
+    return _SYSTEM_CACHE[key][1]
+
+
+def evaluate_points(source, variant, overrides, names, points, vmin, vmax, tol=1e-6, first_index=0,
+                    fast: bool = True):
     """Critical speeds at the given points (a picklable function: it runs in workers).
+
+    With ``fast`` (the default), points are computed together on the parametric fast path
+    (:mod:`railstab.parametric`) where the study's names allow it; the others, and every
+    point without ``fast``, by rebuilding the model and searching one point at a time.
 
     Returns
     -------
@@ -200,10 +223,27 @@ def evaluate_points(source, variant, overrides, names, points, vmin, vmax, tol=1
     from .critical import CriticalSpeedSolver
 
     base = _base(source, variant, overrides)
+    points = np.asarray(points, dtype=float).reshape(len(points), len(names))
+    quick: list = [None] * len(points)
+    if fast and len(points):
+        system = _system(base, names)
+        if system is not None:
+            from .parametric import critical_speeds
+
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    quick = critical_speeds(system, points, vmin, vmax, tol)
+            except Exception:  # noqa: BLE001 - the one-point path below computes (and reports) them
+                quick = [None] * len(points)
     out = []
     for k, values in enumerate(points):
         rec = {name: float(v) for name, v in zip(names, values)}
         rec.update({"critical_speed": None, "frequency_hz": None, "label": "", "status": "", "point": first_index + k})
+        if quick[k] is not None:
+            rec.update(quick[k])
+            out.append(rec)
+            continue
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -402,8 +442,8 @@ def _executor(workers: int, scheduler: str | None):
 
 def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: float, *, variant=None,
               overrides=(), tol: float = 1e-6, output: str | Path | None = None, resume: bool = False,
-              workers: int | None = None, scheduler: str | None = None, chunk: int = 64, progress=None,
-              axes=None, distributions=None) -> Study:
+              workers: int | None = None, scheduler: str | None = None, chunk: int = 256, progress=None,
+              axes=None, distributions=None, fast: bool = True) -> Study:
     """Critical speeds at every point of a study, in chunks, appended to ``output`` as they finish.
 
     Parameters
@@ -426,6 +466,9 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
         Address of a Dask distributed scheduler (``tcp://host:port``).
     progress : callable, optional
         ``progress(done, total)``.
+    fast : bool
+        Use the parametric fast path where the names allow it (:mod:`railstab.parametric`);
+        False rebuilds the model at every point (the reference the fast path is tested against).
     """
     from .model import load_model
 
@@ -499,7 +542,7 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
         for c in chunks:
             # a chunk is a run of consecutive indices, or a scattered set on resume
             fut = submit(_evaluate_indexed, src, variant, list(overrides), list(names), points[c].tolist(),
-                         list(c), vmin, vmax, tol)
+                         list(c), vmin, vmax, tol, fast)
             futures[fut] = c
         finished = 0
         pending: dict[int, list] = {}
@@ -581,8 +624,8 @@ def _check_names(base, names, unit_texts=()) -> None:
                     raise RequestError(f"--vary/--sample {n}: {text!r}: {exc.message}") from None
 
 
-def _evaluate_indexed(source, variant, overrides, names, values, indices, vmin, vmax, tol):
-    recs = evaluate_points(source, variant, overrides, names, values, vmin, vmax, tol)
+def _evaluate_indexed(source, variant, overrides, names, values, indices, vmin, vmax, tol, fast=True):
+    recs = evaluate_points(source, variant, overrides, names, values, vmin, vmax, tol, fast=fast)
     for rec, i in zip(recs, indices):
         rec["point"] = i
     return recs

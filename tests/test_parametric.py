@@ -1,0 +1,232 @@
+"""The study fast path (railstab.parametric, railstab.critical_batch) against independent results:
+the rebuilt model (validation + assembly + formulation per point), the one-system solver,
+and Hurwitz's criterion for the 2-dof wheelset."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from railstab import load_model
+from railstab.assembly import assemble
+from railstab.critical import CriticalSpeedSolver
+from railstab.critical_batch import batch_critical_speeds
+from railstab.formulation import deflate, formulate
+from railstab.parametric import NotParametric, ParametricSystem, batch_formulation, critical_speeds
+from railstab.study import evaluate_points, run_study
+
+from conftest import build, match_eigenvalues
+from test_critical import PARAMS, hurwitz_critical_speed, wheelset_on_springs
+
+WHEELSET_NAMES = ["wheelsets.ws.mass", "wheelsets.ws.yaw_inertia", "wheelsets.ws.conicity",
+                  "wheelsets.ws.creep.f11", "wheelsets.ws.creep.f22", "connections.k.stiffness.y",
+                  "connections.k.stiffness.yaw"]
+
+
+def _reduced_by_rebuild(model, names, point, basis):
+    sm = assemble(model.with_overrides(list(zip(names, map(float, point)))))
+    return {"mass": sm.mass, "damping": sm.damping, "stiffness": sm.stiffness, "creep_damping": sm.creep_damping,
+            "creep_stiffness": sm.creep_stiffness}, {k: basis.T @ v @ basis for k, v in
+                                                      (("mass", sm.mass), ("damping", sm.damping),
+                                                       ("stiffness", sm.stiffness),
+                                                       ("creep_damping", sm.creep_damping),
+                                                       ("creep_stiffness", sm.creep_stiffness))}
+
+
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(st.lists(st.floats(0.3, 3.0), min_size=7, max_size=7), st.integers(0, 3))
+def test_matrices_equal_the_rebuilt_model(factors, case):
+    """Every varied field, scaled at random: N^T X N equals the rebuilt model's, for M, B, C, F1, K."""
+    model = build(wheelset_on_springs(*PARAMS[case]))
+    system = ParametricSystem(model, WHEELSET_NAMES)
+    base = np.array([PARAMS[case][i] for i in (0, 1, 4, 5, 6, 7, 8)])
+    point = base * np.array(factors)
+    red, ok = system.reduced_matrices(point[None])
+    assert ok[0]
+    _, expected = _reduced_by_rebuild(model, WHEELSET_NAMES, point, system.basis)
+    for k, v in expected.items():
+        assert np.allclose(red[k][0], v, rtol=1e-13, atol=1e-13 * np.abs(v).max()), k
+
+
+def test_paper_model_matrices_with_constraints_and_wildcards():
+    m = load_model("paper-18-100", variant="SAJ")
+    names = ["conicity", "connections.springset-*.stiffness.y", "bodies.carbody.mass"]
+    system = ParametricSystem(m, names)
+    assert system.basis.shape == (17, 9)
+    rng = np.random.default_rng(3)
+    pts = np.column_stack([rng.uniform(0.02, 0.3, 5), rng.uniform(1e6, 1e7, 5), rng.uniform(5e3, 2e4, 5)])
+    red, ok = system.reduced_matrices(pts)
+    assert ok.all()
+    for i, p in enumerate(pts):
+        _, expected = _reduced_by_rebuild(m, names, p, system.basis)
+        for k, v in expected.items():
+            assert np.allclose(red[k][i], v, rtol=1e-12, atol=1e-12 * np.abs(v).max()), k
+
+
+NEGATED = """
+[model]
+name = "negated"
+[parameters]
+kg = "2e5 N/m"
+[[wheelsets]]
+name = "ws"
+mass = 1022.0
+yaw_inertia = 678.0
+spin_inertia = 80.0
+dofs = ["y", "yaw"]
+rolling_radius = 0.425
+half_contact_distance = 0.75
+conicity = 0.15
+creep = { f11 = 1.3e7, f22 = 1.1e7 }
+gravitational_stiffness = { lateral = "-kg" }
+[[connections]]
+name = "k"
+between = ["ws", "ground"]
+stiffness = { y = 3.6e6, yaw = 2.8e6 }
+"""
+
+
+def test_a_parameter_entering_with_a_minus_sign(tmp_path):
+    path = tmp_path / "negated.toml"
+    path.write_text(NEGATED)
+    m = load_model(str(path))
+    system = ParametricSystem(m, ["kg"])
+    assert [(e, f, s) for e, f, s, _, _ in system.settings] == [("wheelsets[ws]", "gravitational_lateral", -1.0)]
+    red, _ = system.reduced_matrices(np.array([[5e5]]))
+    sm = assemble(m.with_overrides([("kg", 5e5)]))
+    assert np.allclose(red["creep_stiffness"][0], system.basis.T @ sm.creep_stiffness @ system.basis)
+    assert sm.creep_stiffness[0, 0] == -5e5
+
+
+@pytest.mark.parametrize("names, why", [
+    (["semi_wheelbase"], "at"),                      # geometry
+    (["wheel_radius"], "rolling_radius"),            # geometry and Hertz contact
+    (["conicity", "wheelsets.*.conicity"], "both"),  # one field set twice
+    (["connections.springset-L.between"], "number"),
+])
+def test_fields_that_are_not_coefficients_are_refused(names, why):
+    with pytest.raises(NotParametric, match=why):
+        ParametricSystem(load_model("paper-18-100", variant="SAJ"), names)
+
+
+@pytest.mark.parametrize("name, variant", [("paper-18-100", "SAJ"), ("paper-18-100", "SF"),
+                                           ("cooperrider", None), ("wheelset", None)])
+def test_batched_formulation_has_the_spectrum_of_the_deflated_formulation(name, variant):
+    m = load_model(name, variant=variant)
+    names = [n for n in ("conicity", "spring_set_lateral", "lateral_stiffness") if n in m.parameters]
+    system = ParametricSystem(m, names)
+    rng = np.random.default_rng(7)
+    pts = np.array([[rng.uniform(0.03, 0.3) if n == "conicity" else rng.uniform(1e6, 8e6) for n in names]
+                    for _ in range(4)])
+    red, ok = system.reduced_matrices(pts)
+    a0, a1, cluster, ok, doubt = batch_formulation(red["mass"], red["damping"], red["creep_damping"],
+                                                   red["stiffness"] + red["creep_stiffness"], ok)
+    assert ok.all() and not doubt.any()
+    for i, p in enumerate(pts):
+        form = deflate(formulate(assemble(m.with_overrides(list(zip(names, map(float, p))))), "nullspace"))
+        assert a0.shape[1] == form.states and cluster == form.physical_zeros
+        for v in (3.0, 40.0):
+            mine = np.linalg.eigvals(a0[i] + a1[i] / v)
+            ref = form.eigenvalues_at(v)
+            assert mine.shape == ref.shape
+            assert match_eigenvalues(mine, ref).max() <= 1e-9 * np.abs(ref).max()
+
+
+def test_batched_critical_speeds_against_hurwitz():
+    rng = np.random.default_rng(11)
+    base = np.array(PARAMS[0])
+    pts, expected = [], []
+    for _ in range(24):
+        p = base.copy()
+        p[[0, 1, 4, 5, 6, 7, 8]] *= rng.uniform(0.5, 2.0, 7)
+        pts.append(p[[0, 1, 4, 5, 6, 7, 8]])
+        expected.append(hurwitz_critical_speed(*p, 1.0, 400.0))
+    model = build(wheelset_on_springs(*PARAMS[0]))
+    recs = critical_speeds(ParametricSystem(model, WHEELSET_NAMES), np.array(pts), 1.0, 400.0, tol=1e-8)
+    for rec, vc in zip(recs, expected):
+        assert rec["status"] == "ok"
+        assert rec["critical_speed"] == pytest.approx(vc, rel=1e-7)
+        assert rec["label"] == "wheelset sway and hunting"
+
+
+def _compare_with_solver(model, names, pts, vmin, vmax, tol=1e-6):
+    recs = critical_speeds(ParametricSystem(model, names), pts, vmin, vmax, tol)
+    seen = set()
+    for rec, p in zip(recs, pts):
+        res = CriticalSpeedSolver(model.with_overrides(list(zip(names, map(float, p))))).solve(vmin, vmax, tol)
+        assert rec is not None
+        assert rec["status"] == res.status
+        seen.add(res.status)
+        if res.status == "ok":
+            assert rec["critical_speed"] == pytest.approx(res.critical.speed, rel=2 * tol)
+            assert rec["frequency_hz"] == pytest.approx(res.critical.frequency_hz, rel=1e-4)
+            assert rec["label"] == res.critical.label
+        elif res.status == "unstable-at-low-end":
+            p0, label = max(res.unstable_at_low_end, key=lambda t: t[0].real)
+            assert rec["frequency_hz"] == pytest.approx(abs(p0.imag) / (2 * np.pi), rel=1e-9)
+            assert rec["label"] == label
+    return seen
+
+
+def test_batched_search_equals_the_solver_on_the_paper_model():
+    m = load_model("paper-18-100", variant="SAJ")
+    rng = np.random.default_rng(5)
+    pts = np.column_stack([rng.uniform(0.01, 0.4, 40), rng.uniform(5e5, 2e7, 40)])
+    assert _compare_with_solver(m, ["conicity", "spring_set_lateral"], pts, 1.0, 100.0) == {"ok"}
+
+
+def test_batched_search_equals_the_solver_across_statuses():
+    # cooperrider over a wide range of conicity and yaw stiffness: stable in range, a critical
+    # speed, and unstable at the low end all occur
+    m = load_model("cooperrider")
+    rng = np.random.default_rng(2)
+    names = ["conicity", "connections.*.stiffness.x"]
+    pts = np.column_stack([rng.uniform(0.01, 0.6, 60), rng.uniform(1e5, 2e7, 60)])
+    seen = _compare_with_solver(m, names, pts, 20.0, 120.0)
+    assert {"ok", "stable-in-range"} <= seen
+
+
+def test_a_dip_between_scan_points_is_found_by_the_batch_too():
+    # test_critical's case: cooperrider in 40-90 m/s is stable at both ends and at the scan point
+    # between; only the Hermite dip test finds the window from 63.1 m/s
+    m = load_model("cooperrider")
+    recs = critical_speeds(ParametricSystem(m, ["conicity"]), np.array([[m.wheelsets[0].conicity]]), 40.0, 90.0)
+    assert recs[0]["critical_speed"] == pytest.approx(63.126, rel=1e-4)
+
+
+def test_points_the_fast_path_cannot_take_are_rebuilt():
+    # a negative stiffness (refused by validation), a zero stiffness (a free mechanism: another zero
+    # count) and ordinary points, in one chunk: same records as rebuilding every point
+    names = ["spring_set_lateral", "conicity"]
+    pts = [[5.4e6, 0.08], [-1.0, 0.08], [0.0, 0.08], [3e6, 0.0], [7e6, 0.12]]
+    fast = evaluate_points("paper-18-100", "SAJ", (), names, pts, 1.0, 100.0)
+    slow = evaluate_points("paper-18-100", "SAJ", (), names, pts, 1.0, 100.0, fast=False)
+    for a, b in zip(fast, slow):
+        assert a["status"] == b["status"]
+        assert a["label"] == b["label"]
+        if b["critical_speed"] is None:
+            assert a["critical_speed"] is None
+        else:
+            assert a["critical_speed"] == pytest.approx(b["critical_speed"], rel=2e-6)
+    assert slow[1]["status"].startswith("error")
+
+
+def test_a_study_gives_the_same_file_fast_or_rebuilt(tmp_path):
+    names = ["conicity", "connections.springset-*.stiffness.yaw"]
+    pts = np.column_stack([np.linspace(0.03, 0.3, 12), np.geomspace(1e4, 1e6, 12)])
+    a = run_study("paper-18-100", names, pts, 1.0, 100.0, variant="SAJ", workers=1, output=tmp_path / "a.csv")
+    b = run_study("paper-18-100", names, pts, 1.0, 100.0, variant="SAJ", workers=1, fast=False,
+                  output=tmp_path / "b.csv")
+    assert a.statuses == b.statuses
+    assert np.allclose(a.critical_speeds, b.critical_speeds, rtol=2e-6, equal_nan=True)
+    assert [r["label"] for r in a.records] == [r["label"] for r in b.records]
+
+
+def test_an_empty_batch_and_a_batch_unstable_at_the_low_end():
+    res = batch_critical_speeds(np.zeros((0, 4, 4)), np.zeros((0, 4, 4)), 0, 1.0, 10.0)
+    assert res.status == [] and res.speed.size == 0
+    # an oscillator with negative damping: unstable everywhere
+    a0 = np.array([[[0.2, -4.0], [1.0, 0.0]]])
+    res = batch_critical_speeds(a0, np.zeros_like(a0), 0, 1.0, 10.0)
+    assert res.status == ["unstable-at-low-end"]
+    assert res.frequency_hz[0] == pytest.approx(np.sqrt(4.0 - 0.01) / (2 * np.pi))
