@@ -9,7 +9,7 @@ stiffness):
   pool (two workers), and on a local Dask cluster of one and of two workers (scheduler and
   workers started here on loopback, as a user would with Dask's own commands).
 
-Run:  python bench/bench_study.py [--points N]
+Run:  python bench/bench_study.py [--points N]   (default 20 000; process start-up is timed too)
 """
 
 import argparse
@@ -62,14 +62,15 @@ def stop(procs):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--points", type=int, default=400)
+    ap.add_argument("--points", type=int, default=20000,
+                    help="points of the fast-path runs (the slow baselines take a twentieth of them)")
     args = ap.parse_args()
     dists = [parse_sample("conicity~uniform(0.04,0.12)"), parse_sample("spring_set_lateral~uniform(3e6,8e6)")]
     names = [d.name for d in dists]
     pts = sample_points(dists, args.points, "sobol", seed=1)
     rows = []
 
-    n_loop = max(args.points // 4, 20)
+    n_loop = max(args.points // 20, 20)   # the slow paths: rates per point do not depend on the count
     t0 = time.perf_counter()
     loop = [critical_speed(railstab.load_model(MODEL, variant=VARIANT, overrides=list(zip(names, map(float, p)))),
                            VMIN, VMAX).critical_speed for p in pts[:n_loop]]
@@ -80,16 +81,17 @@ def main():
     for label, kw, workers in [("run_study in process, model rebuilt per point", {"workers": 1, "fast": False}, 1),
                                ("run_study in process (fast path)", {"workers": 1}, 1),
                                ("run_study on the local process pool (fast path)", {"workers": 2}, 2)]:
+        some = pts[:n_loop] if kw.get("fast") is False else pts
         t0 = time.perf_counter()
-        st = run_study(MODEL, names, pts, VMIN, VMAX, variant=VARIANT, chunk=CHUNK, **kw)
+        st = run_study(MODEL, names, some, VMIN, VMAX, variant=VARIANT, chunk=CHUNK, **kw)
         dt = time.perf_counter() - t0
-        rows.append((label, workers, len(pts) / dt))
+        rows.append((label, workers, len(some) / dt))
         vc = st.critical_speeds
         # every path locates a sign change of max Re p within the tolerance (1e-6)
         assert np.allclose(vc[:n_loop], loop, rtol=2e-6, equal_nan=True)
-        if ref is None:
+        if ref is None or ref.size < vc.size:
             ref = vc
-        assert np.allclose(vc, ref, rtol=2e-6, equal_nan=True)
+        assert np.allclose(vc, ref[:vc.size], rtol=2e-6, equal_nan=True)
     try:
         import distributed  # noqa: F401
     except ImportError:

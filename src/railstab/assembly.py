@@ -186,12 +186,14 @@ def assembly_terms(model: Model) -> tuple[list[Term], np.ndarray, list[str]]:
 
     for b in model.bodies:
         key = element_key(b)
+        by_attr: dict[str, np.ndarray] = {}
         for dof in b.dofs:
             j = index[f"{b.name}.{dof}"]
             attr = {"x": "mass", "y": "mass", "yaw": "yaw_inertia", "spin": "spin_inertia"}[dof]
-            pattern = np.zeros((n, n))
-            pattern[j, j] = 1.0
-            terms.append(Term("mass", key, (attr,), _get(attr), pattern))
+            if attr not in by_attr:
+                by_attr[attr] = np.zeros((n, n))
+            by_attr[attr][j, j] = 1.0
+        terms.extend(Term("mass", key, (attr,), _get(attr), pattern) for attr, pattern in by_attr.items())
 
     rows: list[np.ndarray] = []
     names: list[str] = []
@@ -206,9 +208,11 @@ def assembly_terms(model: Model) -> tuple[list[Term], np.ndarray, list[str]]:
                 rows.append(row.copy())
                 names.append(f"{c.name}.{direction}")
                 continue
-            pattern = np.outer(row, row)
+            pattern = None
             for table, matrix in ((c.stiffness, "stiffness"), (c.damping, "damping")):
                 if direction in table:
+                    if pattern is None:
+                        pattern = np.outer(row, row)
                     name = f"{matrix}.{direction}"
                     terms.append(Term(matrix, key, (name,), _get(name), pattern))
     for con in model.constraints:

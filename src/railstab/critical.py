@@ -316,11 +316,20 @@ def _hermite_root(v0, v1, r0, r1, d0, d1) -> float:
 
 def hermite_bracket_root(v0, v1, r0, r1, d0, d1, steps: int = 48):
     """A root in [v0, v1] of the cubic Hermite interpolant of (r0, d0) and (r1, d1), r0 <= 0 < r1,
-    by bisection on the cubic (element-wise for arrays)."""
+    by bisection on the cubic (element-wise for arrays; plain floats stay floats)."""
     h = v1 - v0
     m0, m1 = d0 * h, d1 * h
     c2 = 3.0 * (r1 - r0) - 2.0 * m0 - m1
     c3 = 2.0 * (r0 - r1) + m0 + m1
+    if np.ndim(h) == 0:
+        lo_t, hi_t = 0.0, 1.0
+        for _ in range(steps):
+            t = 0.5 * (lo_t + hi_t)
+            if r0 + t * (m0 + t * (c2 + t * c3)) > 0:
+                hi_t = t
+            else:
+                lo_t = t
+        return v0 + 0.5 * (lo_t + hi_t) * h
     lo, hi = np.zeros_like(h), np.ones_like(h)
     for _ in range(steps):
         t = 0.5 * (lo + hi)
@@ -418,7 +427,7 @@ def _crossing(ev: _Evaluator, s: _Sample, k: int, speed: float, step: float = 0.
                     frequency_hz=abs(p_c.imag) / (2 * math.pi), label=label, derivative=d, shape=gamma)
 
 
-def _locate_max(ev: _Evaluator, a: _Sample, b: _Sample, tol: float) -> Crossing:
+def _locate_max(ev: _Evaluator, a: _Sample, b: _Sample, tol: float, cache: dict | None = None) -> Crossing:
     """The loss of stability inside [a.speed, b.speed]: a root of g(V) = max Re p over the
     physical eigenvalues, where g(a) < 0 <= g(b).
 
@@ -439,7 +448,7 @@ def _locate_max(ev: _Evaluator, a: _Sample, b: _Sample, tol: float) -> Crossing:
     if not lo < v < hi:
         v = 0.5 * (lo + hi)
     # better: the root of the cubic Hermite interpolant of the crossing mode (its partner at a)
-    ja = next((i for i, j in _match(a, b) if j == kb), None)
+    ja = next((i for i, j in _match(a, b, cache) if j == kb), None)
     if ja is not None:
         ma, dja = float(_margins(a.eigenvalues[ja:ja + 1])[0]), float(a.derivatives[ja].real)
         if ma <= 0 and math.isfinite(dja) and math.isfinite(db):
@@ -635,7 +644,7 @@ def _solve(model: Model, form: Formulation, method: str, vmin, vmax, tol, all_cr
         #    tracking, so modes that pass each other in the complex plane cannot hide it)
         found = False
         if _max_real(a) <= 0 < _max_real(b):
-            c = _locate_max(ev, a, b, tol)
+            c = _locate_max(ev, a, b, tol, match_cache)
             # g may change sign more than once inside [a, b] (a crossing right above a, then another
             # mode's): probe where each mode rising at a would cross by its linear prediction, and
             # take the lowest sign change found

@@ -461,6 +461,8 @@ def study_table(st, output=None) -> str:
     lines = [f"{st.model_name}: {s['points']} points over {', '.join(st.names)}; critical speed searched in "
              f"{lo * 3.6:.4g}-{hi * 3.6:.4g} km/h; {st.evaluated} computed" + (f", written to {output}" if output else "")]
     lines.append("status: " + ", ".join(f"{k} {v}" for k, v in s["status"].items()))
+    if getattr(st, "path", ""):
+        lines.append(f"computed on the {st.path}" if st.path.startswith("parametric") else st.path)
     c = s["critical_speed"]
     if c["min"] is not None:
         lines.append("critical speed (km/h): " + ", ".join(

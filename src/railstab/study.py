@@ -204,6 +204,18 @@ def _system(base, names):
     return _SYSTEM_CACHE[key][1]
 
 
+def _path_note(base, names, fast: bool) -> str:
+    from .parametric import NotParametric, ParametricSystem
+
+    if not fast:
+        return "model rebuilt at every point (fast=False)"
+    try:
+        ParametricSystem(base, names)
+    except NotParametric as exc:
+        return f"model rebuilt at every point: {exc}"
+    return "parametric fast path (points the model might refuse are rebuilt)"
+
+
 def evaluate_points(source, variant, overrides, names, points, vmin, vmax, tol=1e-6, first_index=0,
                     fast: bool = True):
     """Critical speeds at the given points (a picklable function: it runs in workers).
@@ -322,6 +334,8 @@ class Study:
     operating_speed: float | None = None
     evaluated: int = 0
     indices: dict | None = field(default=None)
+    #: How the points were computed: the parametric fast path, or why the model was rebuilt at every point.
+    path: str = ""
 
     @property
     def critical_speeds(self) -> np.ndarray:
@@ -478,6 +492,7 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
     base = load_model(source, variant=variant, overrides=list(overrides))   # validates the base model early
     specs = list(axes or []) + list(distributions or [])
     _check_names(base, names, [getattr(sp, "unit_text", None) for sp in specs] if len(specs) == len(names) else ())
+    path = _path_note(base, names, fast)
     header = list(names) + RESULT_COLUMNS
     done: dict[int, dict] = {}
     out_path = Path(output) if output else None
@@ -575,7 +590,7 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
         out_path.unlink(missing_ok=True)
     return Study(names=list(names), points=points, records=records, speed_range=(vmin, vmax), axes=axes,
                  distributions=distributions, model_name=base.name, operating_speed=base.speed,
-                 evaluated=len(todo))
+                 evaluated=len(todo), path=path)
 
 
 def _write_parquet(path: Path, records: list[dict], names: list[str]) -> None:
