@@ -275,3 +275,31 @@ def test_parquet_output_and_resume(tmp_path):
     again = run_study("cooperrider", ["conicity"], grid_points([axis]), 3.0, 140.0, output=out, chunk=2, resume=True)
     assert again.evaluated == 0
     assert np.allclose(again.critical_speeds, st.critical_speeds)
+
+
+def test_sobol_indices_of_the_ishigami_function():
+    # Y = sin X1 + 7 sin^2 X2 + 0.1 X3^4 sin X1, X_i ~ U(-pi, pi): S = (0.3139, 0.4424, 0),
+    # S_T = (0.5576, 0.4424, 0.2437) (Ishigami & Homma 1990; Saltelli et al. 2010)
+    from railstab.study import saltelli_points, sobol_from_outputs
+
+    dists = [parse_sample(f"x{i}~uniform(-3.141592653589793,3.141592653589793)") for i in range(3)]
+    n = 2 ** 13
+    x = saltelli_points(dists, n, seed=1)
+    y = np.sin(x[:, 0]) + 7 * np.sin(x[:, 1]) ** 2 + 0.1 * x[:, 2] ** 4 * np.sin(x[:, 0])
+    first, total = sobol_from_outputs(y, n, 3)
+    assert first == pytest.approx([0.3139, 0.4424, 0.0], abs=0.02)
+    assert total == pytest.approx([0.5576, 0.4424, 0.2437], abs=0.02)
+
+
+def test_sobol_indices_are_resumable(tmp_path):
+    dists = [parse_sample("wheelsets.ws.conicity~uniform(0.1,0.3)"),
+             parse_sample("longitudinal_stiffness~uniform(5e6,1e7)")]
+    out = tmp_path / "sobol.csv"
+    idx, st = sobol_analysis("wheelset", dists, 16, 10.0, 400.0, seed=3, output=out, chunk=8)
+    lines = out.read_text().splitlines()
+    assert len(lines) == 1 + 16 * 4
+    out.write_text("\n".join(lines[:30]) + "\n")          # as if killed after a few chunks
+    again, st2 = sobol_analysis("wheelset", dists, 16, 10.0, 400.0, seed=3, output=out, chunk=8, resume=True)
+    assert st2.evaluated == 16 * 4 - 29
+    assert again == idx
+    assert sorted(out.read_text().splitlines()) == sorted(lines)

@@ -353,8 +353,7 @@ def _cmd_study(args) -> int:
         else:
             dists = [parse_sample(s) for s in args.sample]
             if args.indices:
-                _, res = sobol_analysis(source, dists, args.samples, lo, hi, seed=args.seed, distributions=dists,
-                                        **common)
+                _, res = sobol_analysis(source, dists, args.samples, lo, hi, seed=args.seed, **common)
             else:
                 pts = sample_points(dists, args.samples, args.design, args.seed)
                 res = run_study(source, [d.name for d in dists], pts, lo, hi, distributions=dists, **common)

@@ -27,8 +27,8 @@ import numpy as np
 
 from .errors import ModelError, RailstabError, RequestError
 
-__all__ = ["Axis", "Distribution", "Study", "grid_points", "sample_points", "run_study", "parse_vary",
-           "parse_sample", "evaluate_points", "RESULT_COLUMNS"]
+__all__ = ["Axis", "Distribution", "Study", "grid_points", "sample_points", "saltelli_points", "sobol_from_outputs",
+           "sobol_analysis", "run_study", "parse_vary", "parse_sample", "evaluate_points", "RESULT_COLUMNS"]
 
 RESULT_COLUMNS = ["critical_speed", "frequency_hz", "label", "status", "point"]
 
@@ -646,10 +646,35 @@ def _evaluate_indexed(source, variant, overrides, names, values, indices, vmin, 
     return recs
 
 
-def sobol_analysis(source, dists: list[Distribution], n: int, vmin: float, vmax: float, *, seed=0, **kw):
-    """First-order and total Sobol' indices of the critical speed (scipy.stats.sobol_indices,
-    Saltelli 2010 / Jansen estimators; n(d + 2) evaluations, n a power of 2).
+def saltelli_points(dists: list[Distribution], n: int, seed=0) -> np.ndarray:
+    """The points of Saltelli's design: A, B and the d matrices AB_i (A with column i of B),
+    stacked, shape (n (d + 2), d).  A and B are the two halves of one scrambled Sobol'
+    sample of dimension 2d (Saltelli et al. 2010, sec. 5), mapped by the inverse CDFs."""
+    import warnings
 
+    from scipy.stats import qmc
+
+    d = len(dists)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        u = qmc.Sobol(d=2 * d, scramble=True, seed=seed, bits=64).random(n)
+    u = np.clip(u, 1e-12, 1 - 1e-12)
+    a = np.stack([dist.ppf(u[:, k]) for k, dist in enumerate(dists)], axis=1)
+    b = np.stack([dist.ppf(u[:, d + k]) for k, dist in enumerate(dists)], axis=1)
+    ab = []
+    for i in range(d):
+        m = a.copy()
+        m[:, i] = b[:, i]
+        ab.append(m)
+    return np.vstack([a, b] + ab)
+
+
+def sobol_analysis(source, dists: list[Distribution], n: int, vmin: float, vmax: float, *, seed=0, **kw):
+    """First-order and total Sobol' indices of the critical speed (scipy.stats.sobol_indices on
+    precomputed outputs, Saltelli 2010 / Jansen estimators; n(d + 2) evaluations, n a power of 2).
+
+    The n(d + 2) points (:func:`saltelli_points`) are one study: written chunk by chunk to
+    ``output`` and resumable with ``resume=True`` like any other.
     'stable-in-range' counts as VMAX and 'unstable-at-low-end' as VMIN (censored critical speed).
 
     Returns
@@ -657,46 +682,29 @@ def sobol_analysis(source, dists: list[Distribution], n: int, vmin: float, vmax:
     (dict, Study)
         {"first_order": {name: S_i}, "total": {name: S_Ti}} and the study of all evaluated points.
     """
-    from scipy.stats import sobol_indices
-
     if n < 2 or n & (n - 1):
         raise RequestError(f"--samples for Sobol' indices must be a power of 2, got {n}")
     if len(dists) < 2:
         raise RequestError("Sobol' indices need at least two sampled parameters")
     names = [d.name for d in dists]
-    output = kw.pop("output", None)
-    if kw.pop("resume", False):
-        raise RequestError("--resume does not work with --indices (the estimators need every point at once)")
-    if output and Path(output).suffix.lower() != ".csv":
-        raise RequestError(f"--output: expected a .csv file, got {str(output)!r}")
-    parts = []
-
-    def func(x):   # x: (d, m); scipy calls it for A, B and the AB_i
-        st = run_study(source, names, x.T, vmin, vmax, **kw)
-        parts.append(st)
-        return st.censored_speeds()[None, :]
-
-    res = sobol_indices(func=func, n=n, dists=[d.scipy() for d in dists], random_state=seed)
-    bad = [r["status"] for st in parts for r in st.records if r["status"].startswith("error")]
+    d = len(dists)
+    kw.pop("distributions", None)
+    study = run_study(source, names, saltelli_points(dists, n, seed), vmin, vmax, distributions=dists, **kw)
+    bad = [r["status"] for r in study.records if r["status"].startswith("error")]
     if bad:
         raise RequestError(f"{len(bad)} sampled points failed (e.g. {bad[0]}); Sobol' indices need a critical "
                            "speed at every point: narrow the distributions")
-    first = np.atleast_1d(np.asarray(res.first_order)).ravel()
-    total = np.atleast_1d(np.asarray(res.total_order)).ravel()
-    indices = {"first_order": dict(zip(names, map(float, first))), "total": dict(zip(names, map(float, total)))}
-    records, offset = [], 0
-    for st in parts:
-        for rec in st.records:
-            records.append({**rec, "point": rec["point"] + offset})
-        offset += len(st.records)
-    points = np.vstack([st.points for st in parts])
-    study = Study(names=names, points=points, records=records, speed_range=(vmin, vmax), distributions=dists,
-                  model_name=parts[0].model_name, operating_speed=parts[0].operating_speed,
-                  evaluated=sum(st.evaluated for st in parts), indices=indices)
-    if output:   # written at the end: the Sobol' estimators need every point anyway
-        with open(output, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh, lineterminator="\n")
-            w.writerow(list(names) + RESULT_COLUMNS)
-            for rec in records:
-                w.writerow(_row(rec, names))
-    return indices, study
+    first, total = sobol_from_outputs(study.censored_speeds(), n, d)
+    study.indices = {"first_order": dict(zip(names, map(float, first))), "total": dict(zip(names, map(float, total)))}
+    return study.indices, study
+
+
+def sobol_from_outputs(values: np.ndarray, n: int, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """First-order and total Sobol' indices from the outputs at :func:`saltelli_points`
+    (scipy.stats.sobol_indices with precomputed f_A, f_B, f_AB)."""
+    from scipy.stats import sobol_indices
+
+    values = np.asarray(values, dtype=float)
+    res = sobol_indices(func={"f_A": values[:n][None, :], "f_B": values[n:2 * n][None, :],
+                              "f_AB": values[2 * n:].reshape(d, 1, n)}, n=n)
+    return np.atleast_1d(np.asarray(res.first_order)).ravel(), np.atleast_1d(np.asarray(res.total_order)).ravel()
