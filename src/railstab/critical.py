@@ -439,7 +439,8 @@ def _locate_max(ev: _Evaluator, a: _Sample, b: _Sample, tol: float, cache: dict 
     """
     lo, hi = a.speed, b.speed
     kb = int(np.argmax(_margins(b.eigenvalues)))
-    # starting point: secant of g, improved by Newton from the unstable end
+    # starting point: secant of g, improved by Newton from the unstable end, and replaced by the
+    # root of the crossing mode's Hermite interpolant when that is inside the bracket
     ga, gb = _max_real(a), float(_margins(b.eigenvalues)[kb])
     v = lo + ga / (ga - gb) * (hi - lo)
     db = float(b.derivatives[kb].real)

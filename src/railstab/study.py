@@ -1,8 +1,10 @@
 """Design studies: critical speeds over parameter grids and samples, resumable, in parallel.
 
 A study is a list of points, each a set of parameter values (named parameters or key
-paths, as with ``--set``); at every point the model is rebuilt with those values and its
-critical speed is searched in a speed range.  Points are processed in chunks, in
+paths, as with ``--set``); at every point the critical speed is searched in a speed range,
+on the parametric fast path (:mod:`railstab.parametric`: the matrices updated, the search
+batched over a chunk of points) where the names allow it, else with the model rebuilt
+from the file with the point's values.  Points are processed in chunks, in
 process or on a local process pool (or a Dask cluster); each finished chunk is appended
 to the output CSV in point order, flushed and synced, so a study killed at any moment
 keeps every chunk written and ``resume=True`` completes it without recomputing them.
