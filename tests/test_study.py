@@ -76,10 +76,13 @@ def test_same_seed_same_points_and_file_whatever_the_workers(tmp_path):
         assert p.shape == (16, 2) and np.all((p[:, 0] >= 0.1) & (p[:, 0] <= 0.3))
 
 
+N_KILL = 1500   # points: enough that the kill lands midway although the fast path takes about 1 ms a point
+
+
 def test_sigkill_midway_loses_nothing_and_resume_completes(tmp_path):
     out = tmp_path / "study.csv"
-    cmd = [sys.executable, "-m", "railstab", "study", "cooperrider", "--vary", "conicity=0.1:0.3:600",
-           "--range", "10:140", "--output", str(out), "--chunk", "4", "--workers", "1"]
+    cmd = [sys.executable, "-m", "railstab", "study", "cooperrider", "--vary", f"conicity=0.1:0.3:{N_KILL}",
+           "--range", "10:140", "--output", str(out), "--chunk", "16", "--workers", "1"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 60
     while time.time() < deadline:
@@ -89,14 +92,14 @@ def test_sigkill_midway_loses_nothing_and_resume_completes(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     partial = rows_of(out)
-    assert 40 <= len(partial) < 600          # killed midway, with finished chunks on disk
+    assert 40 <= len(partial) < N_KILL          # killed midway, with finished chunks on disk
     assert all(r["status"] == "ok" for r in partial)
     done_before = {r["point"]: r for r in partial}
     code = subprocess.run(cmd + ["--resume"], capture_output=True, text=True)
     assert code.returncode == 0, code.stderr
-    assert f"{600 - len(partial)} computed" in code.stdout
+    assert f"{N_KILL - len(partial)} computed" in code.stdout
     final = rows_of(out)
-    assert sorted(int(r["point"]) for r in final) == list(range(600))
+    assert sorted(int(r["point"]) for r in final) == list(range(N_KILL))
     for r in final:
         if r["point"] in done_before:
             assert r == done_before[r["point"]]   # finished points were not recomputed or changed
@@ -303,3 +306,35 @@ def test_sobol_indices_are_resumable(tmp_path):
     assert st2.evaluated == 16 * 4 - 29
     assert again == idx
     assert sorted(out.read_text().splitlines()) == sorted(lines)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            return not any(line.startswith("State:") and "Z" in line.split()[1] for line in fh)
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/task"), reason="needs Linux /proc")
+def test_pool_workers_exit_when_the_study_is_killed(tmp_path):
+    out = tmp_path / "study.csv"
+    cmd = [sys.executable, "-m", "railstab", "study", "cooperrider", "--vary", "conicity=0.1:0.3:200000",
+           "--range", "10:140", "--output", str(out), "--workers", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    children: set[int] = set()
+    deadline = time.time() + 60
+    while time.time() < deadline and not (out.exists() and out.read_text().count("\n") > 300):
+        try:
+            with open(f"/proc/{proc.pid}/task/{proc.pid}/children") as fh:
+                children |= {int(x) for x in fh.read().split()}
+        except FileNotFoundError:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert children
+    deadline = time.time() + 10
+    while time.time() < deadline and any(_alive(c) for c in children):
+        time.sleep(0.1)
+    assert not any(_alive(c) for c in children)

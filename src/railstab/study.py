@@ -446,7 +446,8 @@ def _executor(workers: int, scheduler: str | None):
     for k in old:
         os.environ[k] = "1"
     try:
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                   initializer=_watch_parent, initargs=(os.getpid(),))
     finally:
         for k, v in old.items():
             if v is None:
@@ -639,6 +640,20 @@ def _check_names(base, names, unit_texts=()) -> None:
             except ModelError as exc:
                 if "dimension" in exc.message or "expected a" in exc.message:
                     raise RequestError(f"--vary/--sample {n}: {text!r}: {exc.message}") from None
+
+
+def _watch_parent(parent: int) -> None:
+    """Pool-worker initializer: exit as soon as the study's process is gone (killed with SIGKILL,
+    say), instead of computing chunks nobody will write."""
+    import threading
+    import time
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(0.2)
+        os._exit(0)
+
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def _evaluate_indexed(source, variant, overrides, names, values, indices, vmin, vmax, tol, fast=True):
