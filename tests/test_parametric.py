@@ -230,3 +230,19 @@ def test_an_empty_batch_and_a_batch_unstable_at_the_low_end():
     res = batch_critical_speeds(a0, np.zeros_like(a0), 0, 1.0, 10.0)
     assert res.status == ["unstable-at-low-end"]
     assert res.frequency_hz[0] == pytest.approx(np.sqrt(4.0 - 0.01) / (2 * np.pi))
+
+
+def test_a_bad_speed_range_is_refused_once():
+    from railstab.errors import RequestError
+
+    with pytest.raises(RequestError, match="empty"):
+        run_study("wheelset", ["conicity"], np.array([[0.1], [0.2]]), 50.0, 10.0)
+    system = ParametricSystem(load_model("wheelset"), ["wheelsets.ws.conicity"])
+    with pytest.raises(RequestError, match="positive"):
+        critical_speeds(system, np.array([[0.1]]), -1.0, 10.0)
+
+
+def test_a_system_without_physical_eigenvalues():
+    # every eigenvalue in the zero cluster: nothing can cross, as the one-system solver says
+    res = batch_critical_speeds(np.zeros((2, 2, 2)), np.zeros((2, 2, 2)), 2, 1.0, 10.0)
+    assert res.status == ["stable-in-range"] * 2

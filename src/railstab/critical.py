@@ -584,8 +584,15 @@ def critical_speed(model: Model | str, vmin, vmax, tol: float = 1e-6,
     return CriticalSpeedSolver(model, method, variant, overrides).solve(vmin, vmax, tol, all_crossings, verify)
 
 
-def _solve(model: Model, form: Formulation, method: str, vmin, vmax, tol, all_crossings,
-           verify: int = 0) -> CriticalSpeed:
+def check_range(vmin, vmax, tol) -> tuple[float, float]:
+    """The speed range in m/s (strings with units accepted), checked with the tolerance.
+
+    Raises
+    ------
+    RequestError
+        For speeds that are not positive and finite, an empty range, a range outside
+        MIN_SPEED to MAX_SPEED, or a tolerance outside (0, 0.1).
+    """
     vmin, vmax = (_speed_arg(v, name) for v, name in ((vmin, "vmin"), (vmax, "vmax")))
     for name, v in (("vmin", vmin), ("vmax", vmax)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -599,6 +606,12 @@ def _solve(model: Model, form: Formulation, method: str, vmin, vmax, tol, all_cr
     if vmin < MIN_SPEED or vmax > MAX_SPEED:
         raise RequestError(f"the speed range must lie within {MIN_SPEED:g} to {MAX_SPEED:g} m/s, "
                            f"got {vmin:g} to {vmax:g}")
+    return float(vmin), float(vmax)
+
+
+def _solve(model: Model, form: Formulation, method: str, vmin, vmax, tol, all_crossings,
+           verify: int = 0) -> CriticalSpeed:
+    vmin, vmax = check_range(vmin, vmax, tol)
     ev = _Evaluator(form, model)
     match_cache: dict = {}   # pairs of samples of this search (keyed by id: local, never stale)
     scan = [float(v) for v in _scan_speeds(vmin, vmax)]

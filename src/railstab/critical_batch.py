@@ -127,6 +127,9 @@ def _pairs(a: _Samples, b: _Samples):
     cost /= np.abs(b.ev)[:, None, :] + 1e-300
     cost[~(a.valid[:, :, None] & b.valid[:, None, :])] = np.inf
     q, m = cost.shape[:2]
+    if m == 0 or cost.shape[2] == 0:
+        empty = np.zeros((q, 0), dtype=int)
+        return empty, empty, np.zeros((q, 0), dtype=bool)
     ia = np.zeros((q, m), dtype=int)
     ib = np.zeros((q, m), dtype=int)
     ok = np.zeros((q, m), dtype=bool)
@@ -171,6 +174,8 @@ def _interior_max(v0, v1, r0, r1, d0, d1):
 def _dip_splits(a: _Samples, b: _Samples, splits):
     """Speed at which to split [a, b] for each system (NaN: no dip), as critical._solve step 1."""
     ia, ib, ok = _pairs(a, b)
+    if not ia.shape[1]:
+        return np.full(a.idx.size, np.nan)
     pa = np.take_along_axis(a.ev, ia, axis=1)
     pb = np.take_along_axis(b.ev, ib, axis=1)
     da = np.take_along_axis(a.d.real, ia, axis=1)

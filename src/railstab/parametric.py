@@ -322,10 +322,12 @@ def critical_speeds(system: ParametricSystem, points, vmin: float, vmax: float, 
     """
     import math
 
+    from .critical import check_range
     from .critical_batch import batch_critical_speeds
     from .labels import label_groups, mode_label
     from .modes import normalise_shape
 
+    vmin, vmax = check_range(vmin, vmax, tol)
     points = np.atleast_2d(np.asarray(points, dtype=float))
     red, ok = system.reduced_matrices(points)
     a0, a1, cluster, ok, doubt = batch_formulation(red["mass"], red["damping"], red["creep_damping"],

@@ -489,9 +489,14 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
     """
     from .model import load_model
 
+    from .critical import check_range
+
     points = np.atleast_2d(np.asarray(points, dtype=float))
     if points.shape[1] != len(names):
         raise RequestError("each point needs one value per parameter")
+    if not 0 < tol < 0.1:
+        raise RequestError(f"--tol: expected a tolerance between 0 and 0.1, got {tol!r}")
+    vmin, vmax = check_range(float(vmin), float(vmax), tol)
     base = load_model(source, variant=variant, overrides=list(overrides))   # validates the base model early
     specs = list(axes or []) + list(distributions or [])
     _check_names(base, names, [getattr(sp, "unit_text", None) for sp in specs] if len(specs) == len(names) else ())
