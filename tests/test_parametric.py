@@ -246,3 +246,21 @@ def test_a_system_without_physical_eigenvalues():
     # every eigenvalue in the zero cluster: nothing can cross, as the one-system solver says
     res = batch_critical_speeds(np.zeros((2, 2, 2)), np.zeros((2, 2, 2)), 2, 1.0, 10.0)
     assert res.status == ["stable-in-range"] * 2
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(st.integers(0, 2 ** 31), st.sampled_from(["paper-18-100", "cooperrider", "rigid-bogie"]),
+       st.floats(0.0, 1.0))
+def test_labels_of_many_shapes_equal_the_one_shape_labels(seed, name, sparsity):
+    from railstab.labels import coordinate_scales, mode_label, mode_labels
+
+    m = load_model(name)
+    rng = np.random.default_rng(seed)
+    n = len(m.coordinates)
+    shapes = rng.normal(size=(30, n)) + 1j * rng.normal(size=(30, n))
+    shapes[rng.random((30, n)) < sparsity] = 0.0          # zeros: ties and empty groups
+    shapes[0] = 0.0                                       # no motion
+    shapes[1] = np.abs(shapes[1].real)                    # equal amplitudes in a group
+    shapes[2, :] = 1.0
+    scales = coordinate_scales(m)
+    assert mode_labels(m, shapes, scales) == [mode_label(m, s, scales) for s in shapes]

@@ -18,7 +18,7 @@ import numpy as np
 
 from .model import GROUND, Model
 
-__all__ = ["coordinate_scales", "wheelset_yaw_scale", "label_groups", "mode_label", "dominant_coordinates", "SHARE",
+__all__ = ["coordinate_scales", "wheelset_yaw_scale", "label_groups", "mode_label", "mode_labels", "dominant_coordinates", "SHARE",
            "MAX_GROUPS"]
 
 SHARE = 0.4
@@ -122,3 +122,43 @@ def mode_label(model: Model, shape: np.ndarray, scales: np.ndarray | None = None
         big.sort(key=lambda d: _ORDER[d])
         parts.append(f"{names[g]} " + " and ".join(words[d] for d in big))
     return ", ".join(parts)
+
+
+def mode_labels(model: Model, shapes: np.ndarray, scales: np.ndarray, groups=None) -> list[str]:
+    """:func:`mode_label` of many shapes at once, shapes (P, n) and scales (P, n) or (n,).
+
+    The same rule, with the amplitudes compared for all shapes in array operations; each
+    distinct outcome (groups ranked, amplitudes above :data:`SHARE`) is worded once."""
+    dofs, of, names, wheelset = groups if groups is not None else label_groups(model)
+    amp = np.abs(np.atleast_2d(shapes)) * scales
+    npts = amp.shape[0]
+    if not amp.shape[1]:
+        return ["no motion"] * npts
+    cells = list(dict.fromkeys(zip(of, dofs)))          # (group, dof) in order of appearance
+    cell_amp = np.stack([amp[:, [i for i, c in enumerate(zip(of, dofs)) if c == cell]].max(axis=1)
+                         for cell in cells], axis=1)
+    group_amp = np.stack([cell_amp[:, [k for k, c in enumerate(cells) if c[0] == g]].max(axis=1)
+                          for g in range(len(names))], axis=1)
+    top = amp.max(axis=1)
+    ranked = np.argsort(-group_amp, axis=1, kind="stable")[:, :MAX_GROUPS]
+    big = cell_amp >= SHARE * top[:, None]
+    out: list[str] = []
+    cache: dict = {}
+    for i in range(npts):
+        if top[i] == 0.0 or not math.isfinite(top[i]):
+            out.append("no motion")
+            continue
+        key = (ranked[i].tobytes(), big[i].tobytes())
+        text = cache.get(key)
+        if text is None:
+            parts = []
+            for g in ranked[i].tolist():
+                sel = [cells[k][1] for k in range(len(cells)) if cells[k][0] == g and big[i, k]]
+                if not sel:
+                    continue
+                words = _WORDS_WHEELSET if wheelset[g] else _WORDS_BODY
+                sel.sort(key=lambda d: _ORDER[d])
+                parts.append(f"{names[g]} " + " and ".join(words[d] for d in sel))
+            text = cache[key] = ", ".join(parts)
+        out.append(text)
+    return out

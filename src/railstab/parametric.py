@@ -324,8 +324,7 @@ def critical_speeds(system: ParametricSystem, points, vmin: float, vmax: float, 
 
     from .critical import check_range
     from .critical_batch import batch_critical_speeds
-    from .labels import label_groups, mode_label
-    from .modes import normalise_shape
+    from .labels import mode_labels
 
     vmin, vmax = check_range(vmin, vmax, tol)
     points = np.atleast_2d(np.asarray(points, dtype=float))
@@ -339,14 +338,14 @@ def critical_speeds(system: ParametricSystem, points, vmin: float, vmax: float, 
         return out
     res = batch_critical_speeds(a0[idx], a1[idx], cluster, vmin, vmax, tol)
     k = system.basis.shape[1]
-    groups = label_groups(system.model)
-    scales = system.coordinate_scales(points[idx])
+    shaped = [t for t, st in enumerate(res.status) if st in ("ok", "unstable-at-low-end")]
+    labels = dict(zip(shaped, mode_labels(system.model, res.vector[shaped, :k] @ system.basis.T,
+                                          system.coordinate_scales(points[idx[shaped]]))))
     for t, i in enumerate(idx):
         st = res.status[t]
         rec = {"critical_speed": None, "frequency_hz": None, "label": "", "status": st}
-        if st in ("ok", "unstable-at-low-end"):
-            gamma = normalise_shape(system.basis @ res.vector[t, :k])
-            rec["label"] = mode_label(system.model, gamma, scales[t], groups)
+        if t in labels:
+            rec["label"] = labels[t]
             rec["frequency_hz"] = abs(res.eigenvalue[t].imag) / (2 * math.pi)
             if st == "ok":
                 rec["critical_speed"] = float(res.speed[t])
