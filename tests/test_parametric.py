@@ -264,3 +264,82 @@ def test_labels_of_many_shapes_equal_the_one_shape_labels(seed, name, sparsity):
     shapes[2, :] = 1.0
     scales = coordinate_scales(m)
     assert mode_labels(m, shapes, scales) == [mode_label(m, s, scales) for s in shapes]
+
+
+SYMMETRIC = """[model]
+name = "two identical decoupled wheelsets"
+[parameters]
+ky = "3.646 MN/m"
+kpsi = "2.803 MN*m/rad"
+kx = "7.292 MN/m"
+lam = 0.15
+kc = "1e4 N/m"
+[[wheelsets]]
+name = "ws1"
+label = "front wheelset"
+mass = "1022 kg"
+yaw_inertia = "678 kg*m^2"
+spin_inertia = "80 kg*m^2"
+rolling_radius = "0.425 m"
+half_contact_distance = "0.75 m"
+conicity = "lam"
+creep = { f11 = 1.0e7, f22 = 0.9e7 }
+[[wheelsets]]
+name = "ws2"
+label = "rear wheelset"
+mass = "1022 kg"
+yaw_inertia = "678 kg*m^2"
+spin_inertia = "80 kg*m^2"
+rolling_radius = "0.425 m"
+half_contact_distance = "0.75 m"
+conicity = "lam"
+creep = { f11 = 1.0e7, f22 = 0.9e7 }
+[[connections]]
+name = "s1"
+between = ["ws1", "ground"]
+stiffness = { x = "kx", y = "ky", yaw = "kpsi" }
+[[connections]]
+name = "s2"
+between = ["ws2", "ground"]
+stiffness = { x = "kx", y = "ky", yaw = "kpsi" }
+[[connections]]
+name = "tie"
+between = ["ws1", "ws2"]
+stiffness = { y = "kc" }
+"""
+
+
+def test_a_symmetric_mode_gets_one_label_on_both_paths(tmp_path):
+    # two identical wheelsets tied by a weak spring: their amplitudes in the hunting mode are equal
+    # up to rounding, and the label must not depend on which rounding (file order decides)
+    path = tmp_path / "symmetric.toml"
+    path.write_text(SYMMETRIC)
+    names = ["lam", "ky", "kpsi"]
+    pts = np.column_stack([np.linspace(0.1, 0.3, 12), np.full(12, 3.646e6), np.full(12, 2.803e6)])
+    fast = evaluate_points(str(path), None, (), names, pts, 1.0, 300.0)
+    slow = evaluate_points(str(path), None, (), names, pts, 1.0, 300.0, fast=False)
+    assert [r["label"] for r in fast] == [r["label"] for r in slow]
+    assert all(r["label"].startswith("front wheelset") for r in fast)
+
+
+def test_eigenvalues_out_of_any_physical_range_are_refused_on_both_paths():
+    pts = [[1e-12], [80.0]]
+    fast = evaluate_points("wheelset", None, (), ["wheelsets.ws.spin_inertia"], pts, 1.0, 100.0)
+    slow = evaluate_points("wheelset", None, (), ["wheelsets.ws.spin_inertia"], pts, 1.0, 100.0, fast=False)
+    for a, b in zip(fast, slow):
+        assert a["status"] == b["status"]
+    assert fast[0]["status"].startswith("error: eigenvalues up to")
+    assert fast[1]["status"] == "ok" and fast[1].get("_fast")
+    with pytest.raises(Exception, match="range starts too low"):
+        CriticalSpeedSolver("wheelset").solve(1e-6, 100.0)
+
+
+def test_the_summary_says_how_many_points_took_the_fast_path():
+    st = run_study("paper-18-100", ["spring_set_lateral"], np.array([[5e6], [-1.0], [6e6]]), 1.0, 100.0,
+                   variant="SAJ", workers=1)
+    assert st.path.startswith("parametric fast path for 2 of 3 points")
+    st = run_study("paper-18-100", ["spring_set_lateral"], np.array([[5e6], [6e6]]), 1.0, 100.0,
+                   variant="SAJ", workers=1)
+    assert st.path == "parametric fast path (every point computed)"
+    st = run_study("paper-18-100", ["wheel_radius"], np.array([[0.47]]), 1.0, 100.0, variant="SAJ", workers=1)
+    assert st.path.startswith("model rebuilt at every point: wheel_radius sets")

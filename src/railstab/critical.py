@@ -395,6 +395,18 @@ def _locate(ev: _Evaluator, a: _Sample, ia: int, b: _Sample, ib: int, tol: float
     return None
 
 
+def _check_magnitude(s: _Sample) -> None:
+    """Refuse eigenvalues beyond MAX_EIGENVALUE (largest at the low end of the range, where the
+    creep damping F1/V is largest): their rounding errors would swamp the real parts that decide."""
+    from .modes import MAX_EIGENVALUE
+
+    top = float(np.abs(s.eigenvalues).max(initial=0.0))
+    if top > MAX_EIGENVALUE:
+        raise RequestError(f"eigenvalues up to {top:.3g} 1/s at {s.speed:g} m/s: the range starts too low, or "
+                           f"masses, stiffnesses or dimensions of the model are out of any physical range "
+                           f"(a railway vehicle's are below {MAX_EIGENVALUE:g} 1/s)")
+
+
 def _margins(ev: np.ndarray) -> np.ndarray:
     """Re p - NEUTRAL_TOL |p|: positive exactly when an eigenvalue is unstable beyond the neutral band."""
     return ev.real - NEUTRAL_TOL * np.abs(ev)
@@ -617,6 +629,7 @@ def _solve(model: Model, form: Formulation, method: str, vmin, vmax, tol, all_cr
     scan = [float(v) for v in _scan_speeds(vmin, vmax)]
     samples = [ev.sample(scan[0])]
     low = samples[0]
+    _check_magnitude(low)
     unstable_low = [(p, ev.label(low.vectors[:, j])[0]) for j, p in enumerate(low.eigenvalues)
                     if p.real > 0 and not _neutral(p)]
     # the first loss of stability only: stop at the first destabilising crossing (the scan goes up)

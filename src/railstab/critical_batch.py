@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .critical import DIP_MARGIN, MAX_ITER, MAX_SPLITS, MIN_SPLIT, _scan_speeds, hermite_bracket_root
-from .modes import NEUTRAL_TOL
+from .modes import MAX_EIGENVALUE, NEUTRAL_TOL
 
 __all__ = ["BatchCriticalSpeeds", "batch_critical_speeds"]
 
@@ -100,7 +100,15 @@ class _Family:
         a = self._matrices(idx, speed)
         w, vr = np.linalg.eig(a)
         w, vr = w.astype(complex), vr.astype(complex)
-        vinv = np.linalg.inv(vr)
+        try:
+            vinv = np.linalg.inv(vr)
+        except np.linalg.LinAlgError:   # a defective eigenvalue somewhere: NaN derivatives there only
+            vinv = np.full_like(vr, np.nan)
+            for t in range(vr.shape[0]):
+                try:
+                    vinv[t] = np.linalg.inv(vr[t])
+                except np.linalg.LinAlgError:
+                    pass
         # dp_k/dV = (V^-1 A' V)_kk, A' = -A1 / V^2
         d = -np.einsum("qkj,qjk->qk", vinv, self.a1[idx] @ vr) / (speed * speed)[:, None]
         order = np.argsort(np.abs(w), axis=1, kind="stable")[:, self.cluster:]
@@ -366,11 +374,14 @@ def batch_critical_speeds(constant: np.ndarray, inverse_speed: np.ndarray, clust
         return BatchCriticalSpeeds(status, speed, eig, vector, fam.count)
     scan = np.array(_scan_speeds(vmin, vmax), dtype=float)
     low = fam.sample(np.arange(npts), np.full(npts, scan[0]))
-    unstable = low.valid & (low.ev.real > NEUTRAL_TOL * np.abs(low.ev))
+    huge = np.abs(low.ev).max(axis=1, initial=0.0) > MAX_EIGENVALUE      # as critical._check_magnitude
+    for i in np.flatnonzero(huge):
+        status[i] = f"error: eigenvalues above {MAX_EIGENVALUE:g} 1/s at {scan[0]:g} m/s"
+    unstable = low.valid & (low.ev.real > NEUTRAL_TOL * np.abs(low.ev)) & ~huge[:, None]
     for i in np.flatnonzero(unstable.any(axis=1)):
         j = int(np.argmax(np.where(unstable[i], low.ev[i].real, -np.inf)))
         status[i], eig[i], vector[i] = "unstable-at-low-end", low.ev[i, j], low.vec[i, :, j]
-    a = low.take(~unstable.any(axis=1))
+    a = low.take(~unstable.any(axis=1) & ~huge)
     nxt = np.ones(a.idx.size, dtype=int)
     splits = np.zeros(a.idx.size, dtype=int)
     stacks: dict[int, list] = {}

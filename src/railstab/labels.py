@@ -7,7 +7,8 @@ yaw by the kinematic length sqrt(r s / lambda) (so that Klingel's kinematic
 hunting has equal sway and yaw amplitude), a wheelset's spin by its rolling
 radius.  The label names the body groups (bodies sharing a ``label``) whose
 largest amplitude is at least :data:`SHARE` of the largest, at most
-:data:`MAX_GROUPS` of them, largest first.
+:data:`MAX_GROUPS` of them, largest first (amplitudes within :data:`TIE` of each
+other in file order).
 """
 
 from __future__ import annotations
@@ -23,6 +24,9 @@ __all__ = ["coordinate_scales", "wheelset_yaw_scale", "label_groups", "mode_labe
 
 SHARE = 0.4
 MAX_GROUPS = 3
+#: Group amplitudes closer than this fraction of the largest rank as equal (file order then
+#: decides), so that a symmetric mode gets the same label whatever the rounding.
+TIE = 1e-9
 
 _WORDS_BODY = {"x": "longitudinal", "y": "sway", "yaw": "yaw"}
 _WORDS_WHEELSET = {"x": "longitudinal", "y": "sway", "spin": "spin", "yaw": "hunting"}
@@ -112,7 +116,7 @@ def mode_label(model: Model, shape: np.ndarray, scales: np.ndarray | None = None
     for a, g, d in zip(amp, of, dofs):
         got = per[g]
         got[d] = max(got.get(d, 0.0), a)
-    ranked = sorted(range(len(names)), key=lambda g: -max(per[g].values()))
+    ranked = sorted(range(len(names)), key=lambda g: -math.floor(max(per[g].values()) / top / TIE))
     parts = []
     for g in ranked[:MAX_GROUPS]:
         big = [d for d, a in per[g].items() if a >= SHARE * top]
@@ -140,7 +144,9 @@ def mode_labels(model: Model, shapes: np.ndarray, scales: np.ndarray, groups=Non
     group_amp = np.stack([cell_amp[:, [k for k, c in enumerate(cells) if c[0] == g]].max(axis=1)
                           for g in range(len(names))], axis=1)
     top = amp.max(axis=1)
-    ranked = np.argsort(-group_amp, axis=1, kind="stable")[:, :MAX_GROUPS]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        level = np.floor(group_amp / np.where(top > 0, top, 1.0)[:, None] / TIE)
+    ranked = np.argsort(-level, axis=1, kind="stable")[:, :MAX_GROUPS]
     big = cell_amp >= SHARE * top[:, None]
     out: list[str] = []
     cache: dict = {}

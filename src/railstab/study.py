@@ -182,10 +182,12 @@ def _base(source, variant, overrides):
     path = Path(str(source))
     stamp = path.stat().st_mtime_ns if path.exists() else None   # an edited file is read again
     key = (str(source), stamp, variant, tuple((k, repr(v)) for k, v in overrides))
-    if key not in _BASE_CACHE:
+    hit = _BASE_CACHE.get(key)      # never read back after clear(): threads of a Dask worker share it
+    if hit is None:
+        hit = load_model(source, variant=variant, overrides=list(overrides))
         _BASE_CACHE.clear()
-        _BASE_CACHE[key] = load_model(source, variant=variant, overrides=list(overrides))
-    return _BASE_CACHE[key]
+        _BASE_CACHE[key] = hit
+    return hit
 
 
 _SYSTEM_CACHE: dict = {}
@@ -197,13 +199,15 @@ def _system(base, names):
     from .parametric import NotParametric, ParametricSystem
 
     key = (id(base), tuple(names))
-    if key not in _SYSTEM_CACHE or _SYSTEM_CACHE[key][0] is not base:
-        _SYSTEM_CACHE.clear()
+    hit = _SYSTEM_CACHE.get(key)
+    if hit is None or hit[0] is not base:
         try:
-            _SYSTEM_CACHE[key] = (base, ParametricSystem(base, names))
+            hit = (base, ParametricSystem(base, names))
         except NotParametric:
-            _SYSTEM_CACHE[key] = (base, None)
-    return _SYSTEM_CACHE[key][1]
+            hit = (base, None)
+        _SYSTEM_CACHE.clear()
+        _SYSTEM_CACHE[key] = hit
+    return hit[1]
 
 
 def _path_note(base, names, fast: bool) -> str:
@@ -218,6 +222,15 @@ def _path_note(base, names, fast: bool) -> str:
     return "parametric fast path (points the model might refuse are rebuilt)"
 
 
+def _path_count(note: str, fast_points: int, computed: int) -> str:
+    if not note.startswith("parametric") or not computed:
+        return note
+    if fast_points == computed:
+        return "parametric fast path (every point computed)"
+    return (f"parametric fast path for {fast_points} of {computed} points computed (the others rebuilt one by "
+            "one: values the model might refuse, another number of zero eigenvalues, or a failed batch)")
+
+
 def evaluate_points(source, variant, overrides, names, points, vmin, vmax, tol=1e-6, first_index=0,
                     fast: bool = True):
     """Critical speeds at the given points (a picklable function: it runs in workers).
@@ -230,7 +243,8 @@ def evaluate_points(source, variant, overrides, names, points, vmin, vmax, tol=1
     -------
     list of dict
         One record per point: the parameter values, critical_speed (m/s or None),
-        frequency_hz, label, status, point (its index in the study).
+        frequency_hz, label, status, point (its index in the study); and ``_fast`` (True)
+        for points computed on the fast path.
     """
     import warnings
 
@@ -256,6 +270,7 @@ def evaluate_points(source, variant, overrides, names, points, vmin, vmax, tol=1
         rec.update({"critical_speed": None, "frequency_hz": None, "label": "", "status": "", "point": first_index + k})
         if quick[k] is not None:
             rec.update(quick[k])
+            rec["_fast"] = True      # counted by run_study, not written
             out.append(rec)
             continue
         try:
@@ -548,7 +563,9 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
     todo = [i for i in range(points.shape[0]) if i not in done]
     chunks = [todo[i:i + chunk] for i in range(0, len(todo), chunk)]
     if workers is None:
-        workers = 1 if len(todo) <= 4 * chunk else (os.cpu_count() or 1)
+        # in process while that takes about a second: a pool costs about that to start
+        small = 1024 if path.startswith("parametric") else 128
+        workers = 1 if len(todo) <= small else (os.cpu_count() or 1)
     fh = None
     if out_path is not None:
         new = not out_path.exists() or out_path.stat().st_size == 0
@@ -558,6 +575,7 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
             writer.writerow(header)
             fh.flush()
     results: dict[int, dict] = dict(done)
+    fast_points = 0
     submit, as_completed, close = _executor(workers, scheduler)
     src = str(source)
     try:
@@ -578,6 +596,7 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
             # write the chunks in study order, as soon as all before them are written
             while next_chunk in pending:
                 for rec in pending.pop(next_chunk):
+                    fast_points += bool(rec.pop("_fast", False))
                     results[rec["point"]] = rec
                     if fh is not None:
                         writer.writerow(_row(rec, names))
@@ -598,7 +617,7 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
         out_path.unlink(missing_ok=True)
     return Study(names=list(names), points=points, records=records, speed_range=(vmin, vmax), axes=axes,
                  distributions=distributions, model_name=base.name, operating_speed=base.speed,
-                 evaluated=len(todo), path=path)
+                 evaluated=len(todo), path=_path_count(path, fast_points, len(todo)))
 
 
 def _write_parquet(path: Path, records: list[dict], names: list[str]) -> None:
