@@ -471,7 +471,7 @@ def study_table(st, output=None) -> str:
         lines.append("")
         rows = [(n, f"{st.indices['first_order'][n]:.3f}", f"{st.indices['total'][n]:.3f}") for n in st.names]
         lines.append(_table(("parameter", "first-order S", "total S_T"), rows, ["<", ">", ">"]))
-    if len(st.records) <= 40:
+    if st.points.shape[0] <= 40:
         lines.append("")
         rows = []
         for r in st.records:

@@ -29,7 +29,7 @@ import numpy as np
 
 from .errors import ModelError, RailstabError, RequestError
 
-__all__ = ["Axis", "Distribution", "Study", "grid_points", "sample_points", "saltelli_points", "sobol_from_outputs",
+__all__ = ["Axis", "Distribution", "Study", "StudyColumns", "grid_points", "sample_points", "saltelli_points", "sobol_from_outputs",
            "sobol_analysis", "run_study", "parse_vary", "parse_sample", "evaluate_points", "RESULT_COLUMNS"]
 
 RESULT_COLUMNS = ["critical_speed", "frequency_hz", "label", "status", "point"]
@@ -326,6 +326,46 @@ def _read_done(path: Path, header: list[str]) -> dict[int, dict]:
     return done
 
 
+class StudyColumns:
+    """The results of a study in arrays, one entry per point: critical_speed and frequency_hz
+    (NaN where there is none), label and status as codes into lists of texts.  A million
+    points take tens of megabytes (dicts per point would take about a gigabyte)."""
+
+    def __init__(self, size: int):
+        self.critical_speed = np.full(size, np.nan)
+        self.frequency_hz = np.full(size, np.nan)
+        self.label = np.zeros(size, dtype=np.int32)
+        self.status = np.zeros(size, dtype=np.int32)
+        self.texts: dict[str, list[str]] = {"label": [""], "status": [""]}
+        self._codes: dict[str, dict[str, int]] = {"label": {"": 0}, "status": {"": 0}}
+
+    def _code(self, kind: str, text: str) -> int:
+        codes = self._codes[kind]
+        c = codes.get(text)
+        if c is None:
+            c = codes[text] = len(self.texts[kind])
+            self.texts[kind].append(text)
+        return c
+
+    def put(self, i: int, rec: dict) -> None:
+        self.critical_speed[i] = np.nan if rec["critical_speed"] is None else rec["critical_speed"]
+        self.frequency_hz[i] = np.nan if rec["frequency_hz"] is None else rec["frequency_hz"]
+        self.label[i] = self._code("label", rec["label"])
+        self.status[i] = self._code("status", rec["status"])
+
+    def labels(self) -> list[str]:
+        t = self.texts["label"]
+        return [t[c] for c in self.label.tolist()]
+
+    def statuses(self) -> list[str]:
+        t = self.texts["status"]
+        return [t[c] for c in self.status.tolist()]
+
+
+def _none(x: float):
+    return None if x != x else x
+
+
 @dataclass
 class Study:
     """Result of :func:`run_study`: parameter values and critical speeds at every point.
@@ -334,8 +374,8 @@ class Study:
     ----------
     names : list of str
     points : ndarray (P, d)
-    records : list of dict
-        In point order.
+    columns : StudyColumns
+        The results in arrays; :attr:`records` gives them as one dict per point.
     axes : list of Axis or None
         For grid studies.
     speed_range : (float, float)
@@ -343,7 +383,7 @@ class Study:
 
     names: list[str]
     points: np.ndarray
-    records: list[dict]
+    columns: StudyColumns
     speed_range: tuple[float, float]
     axes: list | None = None
     distributions: list | None = None
@@ -355,13 +395,28 @@ class Study:
     path: str = ""
 
     @property
+    def records(self) -> list[dict]:
+        """One dict per point, in point order: the parameter values, critical_speed (m/s or
+        None), frequency_hz, label, status, point."""
+        col = self.columns
+        labels, statuses = col.labels(), col.statuses()
+        vc, fq = col.critical_speed.tolist(), col.frequency_hz.tolist()
+        out = []
+        for i, values in enumerate(self.points.tolist()):
+            rec = dict(zip(self.names, values))
+            rec.update(critical_speed=_none(vc[i]), frequency_hz=_none(fq[i]), label=labels[i], status=statuses[i],
+                       point=i)
+            out.append(rec)
+        return out
+
+    @property
     def critical_speeds(self) -> np.ndarray:
         """m/s; NaN where there is none (stable in range, unstable at the low end, error)."""
-        return np.array([np.nan if r["critical_speed"] is None else r["critical_speed"] for r in self.records])
+        return self.columns.critical_speed.copy()
 
     @property
     def statuses(self) -> list[str]:
-        return [r["status"] for r in self.records]
+        return self.columns.statuses()
 
     def censored_speeds(self) -> np.ndarray:
         """Critical speeds with 'stable-in-range' as VMAX and 'unstable-at-low-end' as VMIN (m/s)."""
@@ -376,12 +431,14 @@ class Study:
     def summary(self) -> dict:
         vc = self.critical_speeds
         ok = vc[np.isfinite(vc)]
-        counts = {}
-        for s in self.statuses:
-            key = "error" if s.startswith("error") else s
-            counts[key] = counts.get(key, 0) + 1
+        counts: dict[str, int] = {}
+        texts = self.columns.texts["status"]
+        codes, number = np.unique(self.columns.status, return_counts=True)
+        for c, k in zip(codes.tolist(), number.tolist()):
+            key = "error" if texts[c].startswith("error") else texts[c]
+            counts[key] = counts.get(key, 0) + k
         q = {f"q{int(p * 100):02d}": float(np.quantile(ok, p)) for p in (0.05, 0.25, 0.5, 0.75, 0.95)} if ok.size else {}
-        return {"points": len(self.records), "status": counts,
+        return {"points": int(self.points.shape[0]), "status": counts,
                 "critical_speed": {"min": float(ok.min()) if ok.size else None,
                                    "max": float(ok.max()) if ok.size else None,
                                    "mean": float(ok.mean()) if ok.size else None, **q}}
@@ -432,17 +489,19 @@ class Study:
 
 
 def _executor(workers: int, scheduler: str | None):
-    """(submit(fn, *args) -> future, as_completed, close) for in-process, process-pool or Dask execution."""
+    """(submit(fn, *args) -> future, first_done(futures) -> one finished future, close, slots) for
+    in-process, process-pool or Dask execution; slots is the number of chunks computed at once."""
     if scheduler:
         try:
-            from distributed import Client, as_completed
+            from distributed import Client, wait
         except ImportError:
             raise RequestError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from None
         try:
             client = Client(scheduler, timeout=20)
         except (OSError, TimeoutError) as exc:
             raise RequestError(f"--scheduler: cannot reach {scheduler}: {exc}") from None
-        return client.submit, as_completed, client.close
+        slots = max(1, sum(client.nthreads().values()))
+        return client.submit, _first(wait), client.close, slots
     if workers <= 1:
         class _Lazy:   # computed when its result is asked for: chunks run one by one, in order
             def __init__(self, fn, args):
@@ -451,9 +510,9 @@ def _executor(workers: int, scheduler: str | None):
             def result(self):
                 return self.fn(*self.args)
 
-        return (lambda fn, *args: _Lazy(fn, args)), (lambda fs: iter(fs)), (lambda: None)
+        return (lambda fn, *args: _Lazy(fn, args)), (lambda fs: fs[0]), (lambda: None), 1
     import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import ProcessPoolExecutor, wait
 
     # workers start fresh ("spawn") with single-threaded BLAS: two busy processes on two cores
     # must not each spin up BLAS threads
@@ -469,7 +528,14 @@ def _executor(workers: int, scheduler: str | None):
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
-    return pool.submit, as_completed, lambda: pool.shutdown(cancel_futures=True)
+    return pool.submit, _first(wait), lambda: pool.shutdown(cancel_futures=True), workers
+
+
+def _first(wait):
+    def first_done(fs):   # the finished one that comes first in the study (fs are in study order)
+        done = wait(fs, return_when="FIRST_COMPLETED").done
+        return next(f for f in fs if f in done)
+    return first_done
 
 
 def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: float, *, variant=None,
@@ -560,7 +626,10 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
         elif out_path.exists() and not resume:
             out_path.unlink()
         side.write_text(stamp + "\n")
-    todo = [i for i in range(points.shape[0]) if i not in done]
+    mask = np.ones(points.shape[0], dtype=bool)
+    mask[list(done)] = False
+    todo = np.flatnonzero(mask)
+    # a chunk is a run of consecutive indices, or a scattered set on resume
     chunks = [todo[i:i + chunk] for i in range(0, len(todo), chunk)]
     if workers is None:
         # in process while that takes about a second: a pool costs about that to start
@@ -574,63 +643,69 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
         if new:
             writer.writerow(header)
             fh.flush()
-    results: dict[int, dict] = dict(done)
+    results = StudyColumns(points.shape[0])
+    for i, rec in done.items():
+        results.put(i, rec)
     fast_points = 0
-    submit, as_completed, close = _executor(workers, scheduler)
+    submit, first_done, close, slots = _executor(workers, scheduler)
     src = str(source)
     try:
-        futures = {}
-        for c in chunks:
-            # a chunk is a run of consecutive indices, or a scattered set on resume
-            fut = submit(_evaluate_indexed, src, variant, list(overrides), list(names), points[c].tolist(),
-                         list(c), vmin, vmax, tol, fast)
-            futures[fut] = c
-        finished = 0
+        # a few chunks per worker in flight, submitted as others finish: memory stays bounded for
+        # studies of millions of points
+        window = max(4 * slots, 2)
+        inflight: dict = {}
+        submitted = finished = next_chunk = 0
         pending: dict[int, list] = {}
-        next_chunk = 0
-        order = {tuple(c): k for k, c in enumerate(chunks)}
-        for fut in as_completed(list(futures)):
-            recs = fut.result()
-            c = futures[fut]
-            pending[order[tuple(c)]] = recs
+        while submitted < len(chunks) or inflight:
+            while submitted < len(chunks) and len(inflight) < window:
+                c = chunks[submitted]
+                fut = submit(_evaluate_indexed, src, variant, list(overrides), list(names), points[c].tolist(),
+                             c.tolist(), vmin, vmax, tol, fast)
+                inflight[fut] = submitted
+                submitted += 1
+            fut = first_done(list(inflight))
+            k = inflight.pop(fut)
+            pending[k] = fut.result()
             # write the chunks in study order, as soon as all before them are written
             while next_chunk in pending:
                 for rec in pending.pop(next_chunk):
                     fast_points += bool(rec.pop("_fast", False))
-                    results[rec["point"]] = rec
+                    results.put(rec["point"], rec)
                     if fh is not None:
                         writer.writerow(_row(rec, names))
                 if fh is not None:
                     fh.flush()
                     os.fsync(fh.fileno())
                 next_chunk += 1
-            finished += len(c)
+            finished += len(chunks[k])
             if progress is not None:
                 progress(len(done) + finished, points.shape[0])
     finally:
         close()
         if fh is not None:
             fh.close()
-    records = [results[i] for i in range(points.shape[0])]
-    if parquet is not None:
-        _write_parquet(parquet, records, names)
-        out_path.unlink(missing_ok=True)
-    return Study(names=list(names), points=points, records=records, speed_range=(vmin, vmax), axes=axes,
+    study = Study(names=list(names), points=points, columns=results, speed_range=(vmin, vmax), axes=axes,
                  distributions=distributions, model_name=base.name, operating_speed=base.speed,
-                 evaluated=len(todo), path=_path_count(path, fast_points, len(todo)))
+                  evaluated=len(todo), path=_path_count(path, fast_points, len(todo)))
+    if parquet is not None:
+        _write_parquet(parquet, study)
+        out_path.unlink(missing_ok=True)
+    return study
 
 
-def _write_parquet(path: Path, records: list[dict], names: list[str]) -> None:
+def _write_parquet(path: Path, study: "Study") -> None:
     """The study as a Parquet table with the CSV's columns (nulls where there is no value)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    cols = {n: pa.array([r[n] for r in records], pa.float64()) for n in names}
-    cols["critical_speed"] = pa.array([r["critical_speed"] for r in records], pa.float64())
-    cols["frequency_hz"] = pa.array([r["frequency_hz"] for r in records], pa.float64())
-    cols["label"] = pa.array([r["label"] for r in records], pa.string())
-    cols["status"] = pa.array([r["status"] for r in records], pa.string())
-    cols["point"] = pa.array([r["point"] for r in records], pa.int64())
+    col = study.columns
+    cols = {n: pa.array(study.points[:, k], pa.float64()) for k, n in enumerate(study.names)}
+    for name in ("critical_speed", "frequency_hz"):
+        values = getattr(col, name)
+        cols[name] = pa.array(values, pa.float64(), mask=np.isnan(values))
+    cols["label"] = pa.array(col.labels(), pa.string())
+    cols["status"] = pa.array(col.statuses(), pa.string())
+    cols["point"] = pa.array(np.arange(study.points.shape[0]), pa.int64())
     tmp = path.with_name(path.name + ".tmp")
     pq.write_table(pa.table(cols), tmp)
     os.replace(tmp, path)   # never a half-written Parquet file
@@ -731,7 +806,7 @@ def sobol_analysis(source, dists: list[Distribution], n: int, vmin: float, vmax:
     d = len(dists)
     kw.pop("distributions", None)
     study = run_study(source, names, saltelli_points(dists, n, seed), vmin, vmax, distributions=dists, **kw)
-    bad = [r["status"] for r in study.records if r["status"].startswith("error")]
+    bad = [s for s in study.statuses if s.startswith("error")]
     if bad:
         raise RequestError(f"{len(bad)} sampled points failed (e.g. {bad[0]}); Sobol' indices need a critical "
                            "speed at every point: narrow the distributions")
