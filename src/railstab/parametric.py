@@ -26,7 +26,6 @@ one-point path (:class:`NotParametric`).
 
 from __future__ import annotations
 
-import dataclasses
 import re
 import warnings
 
@@ -34,7 +33,7 @@ import numpy as np
 
 from .assembly import MATRICES, _values, assembly_terms, element_key
 from .formulation import ZERO_RANK_TOL, _constraints, _null_basis
-from .model import Connection, Model, _apply_override, _copy_tree
+from .model import Model, _apply_override, _copy_tree
 
 __all__ = ["ParametricSystem", "NotParametric", "SUPPORTED_FIELDS", "batch_formulation", "critical_speeds"]
 
@@ -183,29 +182,6 @@ class ParametricSystem:
                 out[:, index[f"{w.name}.yaw"]] = wheelset_yaw_scale(w.rolling_radius, w.half_contact_distance,
                                                                     sign * points[:, i])
         return out
-
-    def model_at(self, point) -> Model:
-        """The model at one point (its elements with the point's values; for labels)."""
-        changed: dict[str, dict] = {}
-        for ekey, fname, sign, i, _ in self.settings:
-            changed.setdefault(ekey, {})[fname] = sign * float(point[i])
-        if not changed:
-            return self.model
-
-        def new(e):
-            ch = changed.get(element_key(e))
-            if not ch:
-                return e
-            if isinstance(e, Connection):
-                kw = {"stiffness": dict(e.stiffness), "damping": dict(e.damping)}
-                for f, v in ch.items():
-                    kind, d = f.split(".")
-                    kw[kind][d] = v
-                return dataclasses.replace(e, **kw)
-            return dataclasses.replace(e, **ch)
-
-        return dataclasses.replace(self.model, bodies=[new(b) for b in self.model.bodies],
-                                   connections=[new(c) for c in self.model.connections])
 
 
 class _Constraints:   # what formulation._constraints reads of SystemMatrices
