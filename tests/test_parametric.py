@@ -99,14 +99,56 @@ def test_a_parameter_entering_with_a_minus_sign(tmp_path):
 
 
 @pytest.mark.parametrize("names, why", [
-    (["semi_wheelbase"], "at"),                      # geometry
-    (["wheel_radius"], "rolling_radius"),            # geometry and Hertz contact
+    (["semi_wheelbase"], "rigid connection"),        # moves the rigid axle boxes: L changes
     (["conicity", "wheelsets.*.conicity"], "both"),  # one field set twice
     (["connections.springset-L.between"], "number"),
+    (["model.speed"], "not a field"),
 ])
-def test_fields_that_are_not_coefficients_are_refused(names, why):
+def test_what_changes_the_constraints_or_is_no_field_is_refused(names, why):
     with pytest.raises(NotParametric, match=why):
         ParametricSystem(load_model("paper-18-100", variant="SAJ"), names)
+
+
+@pytest.mark.parametrize("name, variant, names, values", [
+    # Hertz contact and rolling radius of both wheelsets (loaded against empty: the normal load)
+    ("paper-18-100", "SAJ", ["wheel_radius", "conicity"], [[0.45, 0.05], [0.5, 0.1], [0.4785, 0.2]]),
+    # a grid: the rebuilt wheelsets are reused, the conicity applied as a coefficient on top
+    ("paper-18-100", "SAJ", ["conicity", "wheel_radius"], [[0.05, 0.45], [0.1, 0.45], [0.2, 0.45], [0.1, 0.5]]),
+    ("paper-18-100", "SAJ", ["wheelsets.*.creep.hertz.normal_load", "spring_set_lateral"],
+     [[5e4, 4e6], [1.1e5, 6e6], [8e4, 5.4e6]]),
+    # geometry of elastic connections (SF: the axle boxes are springs)
+    ("paper-18-100", "SF", ["semi_wheelbase", "journal_half_spacing"], [[0.8, 1.0], [1.0, 1.1], [0.925, 1.018]]),
+    ("cooperrider", None, ["a", "conicity"], [[1.0, 0.1], [1.5, 0.2], [1.2, 0.15]]),
+    ("cooperrider", None, ["u2", "s1", "k1"], [[1.0, 0.5, 2e6], [1.3, 0.8, 1e6], [1.074, 0.62, 1.823e6]]),
+])
+def test_rebuilt_elements_give_the_rebuilt_model(name, variant, names, values):
+    m = load_model(name, variant=variant)
+    if names[0] not in m.parameters and "." not in names[0]:
+        pytest.skip(f"{name} has no parameter {names[0]}")
+    system = ParametricSystem(m, names)
+    assert system.rebuilt
+    pts = np.array(values)
+    red, ok = system.reduced_matrices(pts)
+    assert ok.all()
+    for i, p in enumerate(pts):
+        _, expected = _reduced_by_rebuild(m, names, p, system.basis)
+        for k, v in expected.items():
+            assert np.allclose(red[k][i], v, rtol=1e-12, atol=1e-12 * np.abs(v).max()), k
+    assert _compare_with_solver(m, names, pts, 1.0, 100.0) <= {"ok", "stable-in-range", "unstable-at-low-end"}
+
+
+def test_a_value_the_model_refuses_in_a_rebuilt_element_is_left_to_the_rebuild():
+    names = ["wheel_radius"]
+    pts = [[0.45], [-0.1], [0.5]]
+    fast = evaluate_points("paper-18-100", "SAJ", (), names, pts, 1.0, 100.0)
+    slow = evaluate_points("paper-18-100", "SAJ", (), names, pts, 1.0, 100.0, fast=False)
+    assert [r["status"] for r in fast] == [r["status"] for r in slow]
+    assert fast[1]["status"].startswith("error") and not fast[1].get("_fast")
+    assert fast[0].get("_fast") and fast[2].get("_fast")
+    for a, b in zip(fast, slow):
+        if b["critical_speed"] is not None:
+            assert a["critical_speed"] == pytest.approx(b["critical_speed"], rel=2e-6)
+            assert a["label"] == b["label"]
 
 
 @pytest.mark.parametrize("name, variant", [("paper-18-100", "SAJ"), ("paper-18-100", "SF"),
@@ -341,5 +383,5 @@ def test_the_summary_says_how_many_points_took_the_fast_path():
     st = run_study("paper-18-100", ["spring_set_lateral"], np.array([[5e6], [6e6]]), 1.0, 100.0,
                    variant="SAJ", workers=1)
     assert st.path == "parametric fast path (every point computed)"
-    st = run_study("paper-18-100", ["wheel_radius"], np.array([[0.47]]), 1.0, 100.0, variant="SAJ", workers=1)
-    assert st.path.startswith("model rebuilt at every point: wheel_radius sets")
+    st = run_study("paper-18-100", ["semi_wheelbase"], np.array([[0.9]]), 1.0, 100.0, variant="SAJ", workers=1)
+    assert st.path.startswith("model rebuilt at every point: semi_wheelbase changes")

@@ -28,7 +28,8 @@ import numpy as np
 from .errors import ModelError
 from .model import GROUND, Connection, Model
 
-__all__ = ["SystemMatrices", "Term", "assemble", "assembly_terms", "element_key", "point_jacobian", "MATRICES"]
+__all__ = ["SystemMatrices", "Term", "assemble", "assembly_terms", "body_terms", "connection_terms",
+           "wheelset_terms", "element_key", "point_jacobian", "MATRICES"]
 
 
 @dataclass
@@ -157,6 +158,92 @@ def _get(name):
     return lambda v: v[name]
 
 
+def _unit(n: int, j: int) -> np.ndarray:
+    e = np.zeros(n)
+    e[j] = 1.0
+    return e
+
+
+def body_terms(body, index: dict[str, int]) -> list[Term]:
+    """The mass terms of a body or wheelset (one per inertia it uses)."""
+    n = len(index)
+    key = element_key(body)
+    by_attr: dict[str, np.ndarray] = {}
+    for dof in body.dofs:
+        j = index[f"{body.name}.{dof}"]
+        attr = {"x": "mass", "y": "mass", "yaw": "yaw_inertia", "spin": "spin_inertia"}[dof]
+        if attr not in by_attr:
+            by_attr[attr] = np.zeros((n, n))
+        by_attr[attr][j, j] = 1.0
+    return [Term("mass", key, (attr,), _get(attr), pattern) for attr, pattern in by_attr.items()]
+
+
+def connection_terms(model: Model, c: Connection, index: dict[str, int]
+                     ) -> tuple[list[Term], list[np.ndarray], list[str]]:
+    """The stiffness and damping terms of a connection, and its rigid rows of L."""
+    key = element_key(c)
+    terms: list[Term] = []
+    rows: list[np.ndarray] = []
+    names: list[str] = []
+    d = (point_jacobian(model, c.between[0], c.at[0], index)
+         - point_jacobian(model, c.between[1], c.at[1], index))
+    for direction, k in (("x", 0), ("y", 1), ("yaw", 2)):
+        row = d[k]
+        if direction in c.rigid:
+            rows.append(row.copy())
+            names.append(f"{c.name}.{direction}")
+            continue
+        pattern = None
+        for table, matrix in ((c.stiffness, "stiffness"), (c.damping, "damping")):
+            if direction in table:
+                if pattern is None:
+                    pattern = np.outer(row, row)
+                name = f"{matrix}.{direction}"
+                terms.append(Term(matrix, key, (name,), _get(name), pattern))
+    return terms, rows, names
+
+
+def wheelset_terms(w, index: dict[str, int]) -> list[Term]:
+    """The creep terms (F1 and K) and gravitational stiffness terms of a wheelset."""
+    n = len(index)
+    key = element_key(w)
+    r, s = w.rolling_radius, w.half_contact_distance
+    jx, jy, jphi, jpsi = (index.get(f"{w.name}.{dof}") for dof in ("x", "y", "spin", "yaw"))
+    f11_damping, f22_damping = np.zeros((n, n)), np.zeros((n, n))
+    lateral_creep, yaw_creep = np.zeros((n, n)), np.zeros((n, n))
+    for sign in (+1.0, -1.0):  # J = +1 left wheel (y = +s), J = -1 right wheel
+        # velocity part of eps_x times V, and the virtual displacement of the contact point
+        gx = np.zeros(n)
+        if jx is not None:
+            gx[jx] = 1.0
+        if jphi is not None:
+            gx[jphi] = r
+        if jpsi is not None:
+            gx[jpsi] = -sign * s
+        gy = np.zeros(n)
+        if jy is not None:
+            gy[jy] = 1.0
+        # generalized force Q = -gx f11 eps_x - gy f22 eps_y, moved to the left-hand side
+        f11_damping += np.outer(gx, gx)
+        f22_damping += np.outer(gy, gy)
+        if jy is not None:          # eps_x = ... - J lambda y / r: f11 lambda / r times this
+            lateral_creep[:, jy] += -sign * gx
+        if jpsi is not None:        # eps_y = ... - psi: f22 times this
+            yaw_creep[:, jpsi] += -gy
+    terms = [Term("creep_damping", key, ("f11",), _get("f11"), f11_damping),
+             Term("creep_damping", key, ("f22",), _get("f22"), f22_damping)]
+    if jy is not None:
+        terms.append(Term("creep_stiffness", key, ("f11", "conicity"),
+                          lambda v, _r=r: v["f11"] * v["conicity"] / _r, lateral_creep))
+        terms.append(Term("creep_stiffness", key, ("gravitational_lateral",), _get("gravitational_lateral"),
+                          np.outer(_unit(n, jy), _unit(n, jy))))
+    if jpsi is not None:
+        terms.append(Term("creep_stiffness", key, ("f22",), _get("f22"), yaw_creep))
+        terms.append(Term("creep_stiffness", key, ("gravitational_yaw",), _get("gravitational_yaw"),
+                          np.outer(_unit(n, jpsi), _unit(n, jpsi))))
+    return terms
+
+
 def assembly_terms(model: Model) -> tuple[list[Term], np.ndarray, list[str]]:
     """The matrices of a model as sums of terms, and its constraint rows.
 
@@ -165,7 +252,7 @@ def assembly_terms(model: Model) -> tuple[list[Term], np.ndarray, list[str]]:
     stiffnesses, dampings, creep coefficients, conicity, gravitational stiffness), the
     patterns only its geometry (attachment points, rolling radius, contact distance).
     :func:`assemble` sums them; a design study re-evaluates only the coefficients of the
-    fields it varies (:mod:`railstab.parametric`).
+    fields it varies, or the terms of the elements it changes (:mod:`railstab.parametric`).
 
     Returns
     -------
@@ -178,86 +265,23 @@ def assembly_terms(model: Model) -> tuple[list[Term], np.ndarray, list[str]]:
     index = {c: i for i, c in enumerate(coords)}
     n = len(coords)
     terms: list[Term] = []
-
-    def unit(j):
-        e = np.zeros(n)
-        e[j] = 1.0
-        return e
-
     for b in model.bodies:
-        key = element_key(b)
-        by_attr: dict[str, np.ndarray] = {}
-        for dof in b.dofs:
-            j = index[f"{b.name}.{dof}"]
-            attr = {"x": "mass", "y": "mass", "yaw": "yaw_inertia", "spin": "spin_inertia"}[dof]
-            if attr not in by_attr:
-                by_attr[attr] = np.zeros((n, n))
-            by_attr[attr][j, j] = 1.0
-        terms.extend(Term("mass", key, (attr,), _get(attr), pattern) for attr, pattern in by_attr.items())
-
+        terms += body_terms(b, index)
     rows: list[np.ndarray] = []
     names: list[str] = []
-    axis = {"x": 0, "y": 1, "yaw": 2}
     for c in model.connections:
-        key = element_key(c)
-        d = (point_jacobian(model, c.between[0], c.at[0], index)
-             - point_jacobian(model, c.between[1], c.at[1], index))
-        for direction, k in axis.items():
-            row = d[k]
-            if direction in c.rigid:
-                rows.append(row.copy())
-                names.append(f"{c.name}.{direction}")
-                continue
-            pattern = None
-            for table, matrix in ((c.stiffness, "stiffness"), (c.damping, "damping")):
-                if direction in table:
-                    if pattern is None:
-                        pattern = np.outer(row, row)
-                    name = f"{matrix}.{direction}"
-                    terms.append(Term(matrix, key, (name,), _get(name), pattern))
+        t, r, nm = connection_terms(model, c, index)
+        terms += t
+        rows += r
+        names += nm
     for con in model.constraints:
         row = np.zeros(n)
         for coord, coef in con.terms.items():
             row[index[coord]] += coef
         rows.append(row)
         names.append(con.name)
-
     for w in model.wheelsets:
-        key = element_key(w)
-        r, s = w.rolling_radius, w.half_contact_distance
-        jx, jy, jphi, jpsi = (index.get(f"{w.name}.{dof}") for dof in ("x", "y", "spin", "yaw"))
-        f11_damping, f22_damping = np.zeros((n, n)), np.zeros((n, n))
-        lateral_creep, yaw_creep = np.zeros((n, n)), np.zeros((n, n))
-        for sign in (+1.0, -1.0):  # J = +1 left wheel (y = +s), J = -1 right wheel
-            # velocity part of eps_x times V, and the virtual displacement of the contact point
-            gx = np.zeros(n)
-            if jx is not None:
-                gx[jx] = 1.0
-            if jphi is not None:
-                gx[jphi] = r
-            if jpsi is not None:
-                gx[jpsi] = -sign * s
-            gy = np.zeros(n)
-            if jy is not None:
-                gy[jy] = 1.0
-            # generalized force Q = -gx f11 eps_x - gy f22 eps_y, moved to the left-hand side
-            f11_damping += np.outer(gx, gx)
-            f22_damping += np.outer(gy, gy)
-            if jy is not None:          # eps_x = ... - J lambda y / r: f11 lambda / r times this
-                lateral_creep[:, jy] += -sign * gx
-            if jpsi is not None:        # eps_y = ... - psi: f22 times this
-                yaw_creep[:, jpsi] += -gy
-        terms.append(Term("creep_damping", key, ("f11",), _get("f11"), f11_damping))
-        terms.append(Term("creep_damping", key, ("f22",), _get("f22"), f22_damping))
-        if jy is not None:
-            terms.append(Term("creep_stiffness", key, ("f11", "conicity"),
-                              lambda v, _r=r: v["f11"] * v["conicity"] / _r, lateral_creep))
-            terms.append(Term("creep_stiffness", key, ("gravitational_lateral",), _get("gravitational_lateral"),
-                              np.outer(unit(jy), unit(jy))))
-        if jpsi is not None:
-            terms.append(Term("creep_stiffness", key, ("f22",), _get("f22"), yaw_creep))
-            terms.append(Term("creep_stiffness", key, ("gravitational_yaw",), _get("gravitational_yaw"),
-                              np.outer(unit(jpsi), unit(jpsi))))
+        terms += wheelset_terms(w, index)
     constraints = np.array(rows) if rows else np.zeros((0, n))
     return terms, constraints, names
 

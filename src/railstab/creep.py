@@ -215,8 +215,10 @@ def hertz_contact(
         major = (3.0 * normal_load / (8.0 * small * e_star)) ** (1.0 / 3.0)
         minor = major
     else:
+        from scipy.special import ellipe, ellipk  # parameter m = e^2 (imported once per solve, not per step)
+
         def f(e2):  # small/large as a function of e^2
-            k, e = _ellipk_e(e2)
+            k, e = float(ellipk(e2)), float(ellipe(e2))
             return (k - e) / (e / (1.0 - e2) - k) - ratio
 
         e2 = _bisect(f, 0.0, 1.0)

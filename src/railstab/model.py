@@ -220,6 +220,8 @@ class Model:
     overrides: list = field(default_factory=list, repr=False)
     #: Every key resolved to a number -> the parameters its value went through, with their signs.
     references: dict = field(default_factory=dict, repr=False)
+    #: The raw data validated (the file with the variant and overrides applied).
+    data: dict = field(default_factory=dict, repr=False)
 
     @property
     def wheelsets(self) -> list[Wheelset]:
@@ -827,7 +829,7 @@ def _validate(data: dict, original: dict, source: str, variant: str | None, orig
     return Model(name=str(name), source=source, variant=variant, speed=speed, bodies=bodies,
                  connections=connections, constraints=constraints, variants=variants,
                  parameters=dict(params), description=str(meta.get("description", "")), raw=original,
-                 references=res.references)
+                 references=res.references, data=data)
 
 
 def _copy_tree(node):

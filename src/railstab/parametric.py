@@ -26,6 +26,7 @@ one-point path (:class:`NotParametric`).
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import warnings
 
@@ -83,6 +84,12 @@ def _fields_of(model: Model, name: str) -> list[tuple[str, float]]:
 class ParametricSystem:
     """The matrices of ``model`` as functions of the values of ``names``.
 
+    A name that sets only coefficient fields (:data:`SUPPORTED_FIELDS`) changes the
+    coefficients of those fields' terms; a name that sets any other numeric field of a
+    body, wheelset or elastic connection (a geometry, an input of Hertz contact) makes that
+    element *rebuilt*: at every point its entry is validated again with the point's values
+    (the model's own element validation) and its terms assembled again.
+
     Parameters
     ----------
     model : Model
@@ -93,33 +100,59 @@ class ParametricSystem:
     Raises
     ------
     NotParametric
-        When a name sets a field that is not a coefficient of the matrices.
+        When a name sets something the constraints depend on (a rigid connection, a generic
+        constraint) or that is not a field of an element (``model.speed``).
     """
 
     def __init__(self, model: Model, names):
         self.model, self.names = model, list(names)
         elements = {element_key(e): e for e in list(model.bodies) + list(model.connections)}
         self.elements = elements
-        # (element key, field, sign, name index) of every field the study sets
-        self.settings: list[tuple[str, str, float, int, str]] = []
+        # (element key, field, sign, name index, rule) of every coefficient field the study sets
+        settings: list[tuple[str, str, float, int, str]] = []
+        rebuilt: dict[str, str] = {}       # element key -> the first name that makes it rebuilt
         seen: dict[str, str] = {}
+        assigned: list[list[tuple[str, str, str]]] = []    # per name: (key, element key, field suffix)
         for i, name in enumerate(self.names):
-            for key, sign in _fields_of(model, name):
+            fields = _fields_of(model, name)
+            here = []
+            for key, sign in fields:
                 if key in seen:
                     raise NotParametric(f"{key} is set by both {seen[key]} and {name}")
                 seen[key] = name
                 m = _KEY_RE.match(key)
-                kind = SUPPORTED_FIELDS.get(m.group(1), {}).get(m.group(3)) if m else None
-                if kind is None or f"{m.group(1)}[{m.group(2)}]" not in elements:
-                    raise NotParametric(f"{name} sets {key}, which is not a coefficient of the matrices")
-                self.settings.append((f"{m.group(1)}[{m.group(2)}]", kind[0], sign, i, kind[1]))
+                ekey = f"{m.group(1)}[{m.group(2)}]" if m else None
+                if ekey not in elements:
+                    raise NotParametric(f"{name} sets {key}, which is not a field of a body, wheelset or connection")
+                kind = SUPPORTED_FIELDS[m.group(1)].get(m.group(3))
+                if kind is None:
+                    rebuilt.setdefault(ekey, name)
+                else:
+                    settings.append((ekey, kind[0], sign, i, kind[1]))
+                here.append((key, ekey, kind))
+            assigned.append(here)
+        for ekey, name in rebuilt.items():
+            e = elements[ekey]
+            if getattr(e, "rigid", ()):
+                raise NotParametric(f"{name} changes {ekey}, a rigid connection: the constraints L would change")
+        self.rebuilt = list(rebuilt)
+        # a "structural" name sets a field that is no coefficient; its values reach the rebuilt
+        # elements through the rebuild, the others' as coefficients (also of rebuilt elements)
+        structural = [any(kind is None for _, _, kind in here) for here in assigned]
+        self._touches = [structural[i] and any(ekey in rebuilt for _, ekey, _ in here)
+                         for i, here in enumerate(assigned)]
+        self.settings = [st for st in settings if not (st[0] in rebuilt and self._touches[st[3]])]
+        self._cache: dict = {}
         terms, lmat, lnames = assembly_terms(model)
         varied = {(e, f) for e, f, _, _, _ in self.settings}
         self.base_values = {k: _values(e) for k, e in elements.items()}
         n = len(model.coordinates)
+        self.index = {c: k for k, c in enumerate(model.coordinates)}
         fixed = {mname: np.zeros((n, n)) for mname in MATRICES}
         self.terms = []
         for t in terms:
+            if t.element in rebuilt:
+                continue
             if any((t.element, f) in varied for f in t.fields):
                 self.terms.append(t)
             else:
@@ -133,6 +166,12 @@ class ParametricSystem:
         self.patterns = {mname: np.array([nb.T @ t.pattern @ nb for t in self.terms if t.matrix == mname])
                          for mname in MATRICES}
         self._scales = None
+        self._entries = {}
+        for top in ("bodies", "wheelsets", "connections"):
+            for e in model.data.get(top, []):
+                key = f"{top}[{e.get('name')}]"
+                if key in rebuilt:
+                    self._entries[key] = (top, e)
 
     def _field_values(self, points: np.ndarray) -> tuple[dict, np.ndarray]:
         """Per element, its field values at every point (arrays for the varied fields), and
@@ -148,39 +187,181 @@ class ParametricSystem:
                 ok &= x >= 0
         return values, ok
 
+    def rebuilt_elements(self, point) -> dict:
+        """The rebuilt elements at one point, validated by the model's own rules.
+
+        Raises
+        ------
+        ModelError
+            When the model refuses the point's values (the study rebuilds it whole to report it).
+        """
+        from .model import _Resolver, _body, _connection, _wheelset
+
+        mini: dict = {"parameters": dict(self.model.data.get("parameters", {}))}
+        for top, e in self._entries.values():
+            mini.setdefault(top, []).append(_copy_tree(e))
+        for name, value, touches in zip(self.names, point, self._touches):
+            if touches:   # the others reach no rebuilt element
+                _apply_override(mini, name, float(value), "study")
+        res = _Resolver(mini["parameters"], self.model.source)
+        bodies = {b.name: b for b in self.model.bodies}
+        out = {}
+        for top in ("bodies", "wheelsets", "connections"):
+            for e in mini.get(top, []):
+                where = f"{top}[{e.get('name')}]"
+                if top == "bodies":
+                    out[where] = _body(e, res, self.model.source, where)
+                elif top == "wheelsets":
+                    out[where] = _wheelset(e, res, self.model.source, where)
+                else:
+                    out[where] = _connection(e, res, bodies, self.model.source, where)
+        return out
+
+    def _rebuilt_at(self, point):
+        """(rebuilt elements, their terms with reduced patterns, their label scales) at one
+        point, remembered by the values of the structural names (grids repeat them); None
+        where the model refuses the point."""
+        from .assembly import body_terms, connection_terms, wheelset_terms
+        from .errors import ModelError
+        from .labels import coordinate_scales
+
+        key = tuple(float(v) for v, t in zip(point, self._touches) if t)
+        if key in self._cache:
+            return self._cache[key]
+        try:
+            elems = self.rebuilt_elements(point)
+        except ModelError:
+            hit = None
+        else:
+            nb = self.basis
+            values = {ekey: _values(e) for ekey, e in elems.items()}
+            set_here = {(ekey, fname) for ekey, fname, _, _, _ in self.settings if ekey in elems}
+            n = len(self.index)
+            fixed = {mname: np.zeros((n, n)) for mname in MATRICES}
+            terms = []       # terms that read a field the point sets as a coefficient, with reduced patterns
+            for ekey, e in elems.items():
+                if ekey.startswith("connections"):
+                    ts = connection_terms(self.model, e, self.index)[0]
+                else:
+                    ts = body_terms(e, self.index) + (wheelset_terms(e, self.index) if e.is_wheelset else [])
+                for t in ts:
+                    if any((ekey, f) in set_here for f in t.fields):
+                        terms.append((t, nb.T @ t.pattern @ nb))
+                    else:
+                        fixed[t.matrix] += t.coefficient(values[ekey]) * t.pattern
+            with np.errstate(all="ignore"):
+                fixed = {m: nb.T @ x @ nb for m, x in fixed.items()}
+            scales = coordinate_scales(self.model_at(point, elems, coefficients=False))
+            hit = (elems, terms, values, scales, fixed)
+        if len(self._cache) > 4096:
+            self._cache.clear()
+        self._cache[key] = hit
+        return hit
+
+    def _rebuilt_matrices(self, points, ok):
+        """N^T X N of the rebuilt elements' terms at every point (P, k, k), with the
+        coefficient settings of the point applied, and per point the rebuilt elements and label
+        scales (None where the model refuses the point)."""
+        npts, k = points.shape[0], self.basis.shape[1]
+        out = {mname: np.zeros((npts, k, k)) for mname in MATRICES}
+        per_point: list = [None] * npts
+        groups: dict[int, list[int]] = {}
+        for p in np.flatnonzero(ok):
+            hit = self._rebuilt_at(points[p])
+            if hit is None:
+                ok[p] = False
+                continue
+            per_point[p] = hit
+            groups.setdefault(id(hit), []).append(int(p))
+        for members in groups.values():
+            elems, terms, base, _, fixed = per_point[members[0]]
+            rows = np.array(members)
+            for mname in MATRICES:
+                out[mname][rows] += fixed[mname]
+            if not terms:
+                continue
+            values = {ekey: dict(v) for ekey, v in base.items()}
+            for ekey, fname, sign, i, _ in self.settings:
+                if ekey in values:
+                    values[ekey][fname] = sign * points[rows, i]
+            for t, reduced in terms:
+                coef = np.broadcast_to(np.asarray(t.coefficient(values[t.element]), dtype=float), (rows.size,))
+                with np.errstate(all="ignore"):
+                    out[t.matrix][rows] += coef[:, None, None] * reduced
+        return out, per_point
+
     def reduced_matrices(self, points) -> tuple[dict, np.ndarray]:
         """N^T X N of M, B, C, F1, K at every point, shape (P, k, k) each, and the valid points."""
+        red, ok, _ = self._reduced(points)
+        return red, ok
+
+    def _reduced(self, points):
         points = np.atleast_2d(np.asarray(points, dtype=float))
         values, ok = self._field_values(points)
         npts = points.shape[0]
+        extra, per_point = self._rebuilt_matrices(points, ok) if self.rebuilt else (None, None)
         out = {}
         for mname in MATRICES:
             coefs = [np.broadcast_to(np.asarray(t.coefficient(values[t.element]), dtype=float), (npts,))
                      for t in self.terms if t.matrix == mname]
             base = np.broadcast_to(self.fixed[mname], (npts,) + self.fixed[mname].shape)
-            if coefs:
-                with np.errstate(all="ignore"):
-                    out[mname] = base + np.einsum("pt,tij->pij", np.stack(coefs, axis=1), self.patterns[mname])
-            else:
-                out[mname] = base
+            with np.errstate(all="ignore"):
+                if coefs:
+                    base = base + np.einsum("pt,tij->pij", np.stack(coefs, axis=1), self.patterns[mname])
+                out[mname] = base + extra[mname] if extra is not None else base
         with np.errstate(all="ignore"):
             ok &= np.all(np.isfinite(np.stack([out[m] for m in MATRICES], axis=1)), axis=(1, 2, 3))
-        return out, ok
+        return out, ok, per_point
 
-    def coordinate_scales(self, points) -> np.ndarray:
-        """The lengths of :func:`railstab.labels.coordinate_scales` at every point, (P, n)."""
+    def model_at(self, point, rebuilt: dict | None = None, coefficients: bool = True) -> Model:
+        """The model at one point, its elements replaced (for labels); ``rebuilt`` as from
+        :meth:`rebuilt_elements`; ``coefficients=False`` leaves the coefficient fields as they are."""
+        changed: dict[str, dict] = {}
+        for ekey, fname, sign, i, _ in self.settings if coefficients else ():
+            changed.setdefault(ekey, {})[fname] = sign * float(point[i])
+        rebuilt = rebuilt if rebuilt is not None else (self.rebuilt_elements(point) if self.rebuilt else {})
+
+        def new(e):
+            key = element_key(e)
+            if key in rebuilt:
+                return rebuilt[key]
+            ch = changed.get(key)
+            if not ch:
+                return e
+            if hasattr(e, "rigid"):
+                kw = {"stiffness": dict(e.stiffness), "damping": dict(e.damping)}
+                for f, v in ch.items():
+                    kind, d = f.split(".")
+                    kw[kind][d] = v
+                return dataclasses.replace(e, **kw)
+            return dataclasses.replace(e, **ch)
+
+        return dataclasses.replace(self.model, bodies=[new(b) for b in self.model.bodies],
+                                   connections=[new(c) for c in self.model.connections])
+
+    def coordinate_scales(self, points, rebuilt=None) -> np.ndarray:
+        """The lengths of :func:`railstab.labels.coordinate_scales` at every point, (P, n);
+        ``rebuilt``: the per-point entries of the rebuilt elements, when known."""
         from .labels import coordinate_scales, wheelset_yaw_scale
 
         points = np.atleast_2d(np.asarray(points, dtype=float))
-        if self._scales is None:
-            self._scales = coordinate_scales(self.model)
-        out = np.tile(self._scales, (points.shape[0], 1))
-        index = {c: i for i, c in enumerate(self.model.coordinates)}
+        hits = None
+        if self.rebuilt:
+            hits = rebuilt if rebuilt is not None else [self._rebuilt_at(p) for p in points]
+            out = np.array([h[3] for h in hits]).reshape(points.shape[0], -1)
+        else:
+            if self._scales is None:
+                self._scales = coordinate_scales(self.model)
+            out = np.tile(self._scales, (points.shape[0], 1))
         for ekey, fname, sign, i, _ in self.settings:
             w = self.elements[ekey]
-            if fname == "conicity" and f"{w.name}.yaw" in index:
-                out[:, index[f"{w.name}.yaw"]] = wheelset_yaw_scale(w.rolling_radius, w.half_contact_distance,
-                                                                    sign * points[:, i])
+            if fname == "conicity" and f"{w.name}.yaw" in self.index:
+                if hits is not None and ekey in self.rebuilt:     # its radius and contact distance at each point
+                    r = np.array([h[0][ekey].rolling_radius for h in hits])
+                    d = np.array([h[0][ekey].half_contact_distance for h in hits])
+                else:
+                    r, d = w.rolling_radius, w.half_contact_distance
+                out[:, self.index[f"{w.name}.yaw"]] = wheelset_yaw_scale(r, d, sign * points[:, i])
         return out
 
 
@@ -304,7 +485,7 @@ def critical_speeds(system: ParametricSystem, points, vmin: float, vmax: float, 
 
     vmin, vmax = check_range(vmin, vmax, tol)
     points = np.atleast_2d(np.asarray(points, dtype=float))
-    red, ok = system.reduced_matrices(points)
+    red, ok, per_point = system._reduced(points)
     a0, a1, cluster, ok, doubt = batch_formulation(red["mass"], red["damping"], red["creep_damping"],
                                                    red["stiffness"] + red["creep_stiffness"], ok)
     ok &= ~doubt
@@ -316,7 +497,9 @@ def critical_speeds(system: ParametricSystem, points, vmin: float, vmax: float, 
     k = system.basis.shape[1]
     shaped = [t for t, st in enumerate(res.status) if st in ("ok", "unstable-at-low-end")]
     labels = dict(zip(shaped, mode_labels(system.model, res.vector[shaped, :k] @ system.basis.T,
-                                          system.coordinate_scales(points[idx[shaped]]))))
+                                          system.coordinate_scales(
+                                              points[idx[shaped]],
+                                              None if per_point is None else [per_point[idx[t]] for t in shaped]))))
     for t, i in enumerate(idx):
         st = res.status[t]
         rec = {"critical_speed": None, "frequency_hz": None, "label": "", "status": st}
