@@ -385,3 +385,24 @@ def test_the_summary_says_how_many_points_took_the_fast_path():
     assert st.path == "parametric fast path (every point computed)"
     st = run_study("paper-18-100", ["semi_wheelbase"], np.array([[0.9]]), 1.0, 100.0, variant="SAJ", workers=1)
     assert st.path.startswith("model rebuilt at every point: semi_wheelbase changes")
+
+
+def test_a_chunk_stable_throughout_with_rebuilt_elements_stays_on_the_fast_path():
+    # no point has a mode to label: nothing is asked of the label scales
+    recs = evaluate_points("cooperrider", None, (), ["r0", "conicity"], [[0.40, 0.1], [0.425, 0.15], [0.45, 0.2]],
+                           1.0, 3.0)
+    assert [r["status"] for r in recs] == ["stable-in-range"] * 3
+    assert all(r.get("_fast") for r in recs)
+
+
+def test_model_at_and_scales_of_rebuilt_elements():
+    from railstab.labels import coordinate_scales
+
+    s = ParametricSystem(load_model("cooperrider"), ["r0", "conicity"])
+    m = s.model_at([0.45, 0.3])
+    ref = load_model("cooperrider").with_overrides([("r0", 0.45), ("conicity", 0.3)])
+    assert m.body("ws1").conicity == ref.body("ws1").conicity == 0.3
+    assert m.body("ws1").rolling_radius == ref.body("ws1").rolling_radius
+    scales = s.coordinate_scales(np.array([[0.45, 0.3], [-0.1, 0.3]]))
+    assert np.allclose(scales[0], coordinate_scales(ref))
+    assert np.isnan(scales[1]).all()           # the model refuses a negative radius

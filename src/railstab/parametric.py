@@ -52,6 +52,9 @@ SUPPORTED_FIELDS = {
                     for kind in ("stiffness", "damping") for d in ("x", "y", "yaw")},
 }
 
+#: Rebuilt elements remembered per study (a grid reuses them; a sample, never).
+CACHE_SIZE = 256
+
 _KEY_RE = re.compile(r"^(bodies|wheelsets|connections)\[([^\]]+)\]\.(.+)$")
 
 
@@ -230,7 +233,7 @@ class ParametricSystem:
             return self._cache[key]
         try:
             elems = self.rebuilt_elements(point)
-        except ModelError:
+        except (ModelError, ArithmeticError, ValueError):   # the full rebuild reports it in its words
             hit = None
         else:
             nb = self.basis
@@ -246,14 +249,14 @@ class ParametricSystem:
                     ts = body_terms(e, self.index) + (wheelset_terms(e, self.index) if e.is_wheelset else [])
                 for t in ts:
                     if any((ekey, f) in set_here for f in t.fields):
-                        terms.append((t, nb.T @ t.pattern @ nb))
+                        terms.append((t.matrix, t.element, t.coefficient, nb.T @ t.pattern @ nb))
                     else:
                         fixed[t.matrix] += t.coefficient(values[ekey]) * t.pattern
             with np.errstate(all="ignore"):
                 fixed = {m: nb.T @ x @ nb for m, x in fixed.items()}
             scales = coordinate_scales(self.model_at(point, elems, coefficients=False))
             hit = (elems, terms, values, scales, fixed)
-        if len(self._cache) > 4096:
+        if len(self._cache) >= CACHE_SIZE:     # sampled studies repeat no values: keep memory bounded
             self._cache.clear()
         self._cache[key] = hit
         return hit
@@ -284,10 +287,10 @@ class ParametricSystem:
             for ekey, fname, sign, i, _ in self.settings:
                 if ekey in values:
                     values[ekey][fname] = sign * points[rows, i]
-            for t, reduced in terms:
-                coef = np.broadcast_to(np.asarray(t.coefficient(values[t.element]), dtype=float), (rows.size,))
+            for matrix, element, coefficient, reduced in terms:
+                coef = np.broadcast_to(np.asarray(coefficient(values[element]), dtype=float), (rows.size,))
                 with np.errstate(all="ignore"):
-                    out[t.matrix][rows] += coef[:, None, None] * reduced
+                    out[matrix][rows] += coef[:, None, None] * reduced
         return out, per_point
 
     def reduced_matrices(self, points) -> tuple[dict, np.ndarray]:
@@ -324,7 +327,7 @@ class ParametricSystem:
         def new(e):
             key = element_key(e)
             if key in rebuilt:
-                return rebuilt[key]
+                e = rebuilt[key]
             ch = changed.get(key)
             if not ch:
                 return e
@@ -348,7 +351,11 @@ class ParametricSystem:
         hits = None
         if self.rebuilt:
             hits = rebuilt if rebuilt is not None else [self._rebuilt_at(p) for p in points]
-            out = np.array([h[3] for h in hits]).reshape(points.shape[0], -1)
+            n = len(self.index)
+            out = np.full((points.shape[0], n), np.nan)      # NaN where the model refuses the point
+            for k, h in enumerate(hits):
+                if h is not None:
+                    out[k] = h[3]
         else:
             if self._scales is None:
                 self._scales = coordinate_scales(self.model)
@@ -357,8 +364,8 @@ class ParametricSystem:
             w = self.elements[ekey]
             if fname == "conicity" and f"{w.name}.yaw" in self.index:
                 if hits is not None and ekey in self.rebuilt:     # its radius and contact distance at each point
-                    r = np.array([h[0][ekey].rolling_radius for h in hits])
-                    d = np.array([h[0][ekey].half_contact_distance for h in hits])
+                    r = np.array([np.nan if h is None else h[0][ekey].rolling_radius for h in hits])
+                    d = np.array([np.nan if h is None else h[0][ekey].half_contact_distance for h in hits])
                 else:
                     r, d = w.rolling_radius, w.half_contact_distance
                 out[:, self.index[f"{w.name}.yaw"]] = wheelset_yaw_scale(r, d, sign * points[:, i])
@@ -496,7 +503,7 @@ def critical_speeds(system: ParametricSystem, points, vmin: float, vmax: float, 
     res = batch_critical_speeds(a0[idx], a1[idx], cluster, vmin, vmax, tol)
     k = system.basis.shape[1]
     shaped = [t for t, st in enumerate(res.status) if st in ("ok", "unstable-at-low-end")]
-    labels = dict(zip(shaped, mode_labels(system.model, res.vector[shaped, :k] @ system.basis.T,
+    labels = {} if not shaped else dict(zip(shaped, mode_labels(system.model, res.vector[shaped, :k] @ system.basis.T,
                                           system.coordinate_scales(
                                               points[idx[shaped]],
                                               None if per_point is None else [per_point[idx[t]] for t in shaped]))))
