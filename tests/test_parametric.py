@@ -406,3 +406,31 @@ def test_model_at_and_scales_of_rebuilt_elements():
     scales = s.coordinate_scales(np.array([[0.45, 0.3], [-0.1, 0.3]]))
     assert np.allclose(scales[0], coordinate_scales(ref))
     assert np.isnan(scales[1]).all()           # the model refuses a negative radius
+
+
+def test_verify_finds_a_window_the_scan_missed(monkeypatch):
+    # without the dip test the scan of cooperrider over 40-90 m/s misses the window of instability
+    # from 63.1 m/s (stable at both ends and at the scan point between); --verify finds it
+    import railstab.critical as critical
+    import railstab.critical_batch as batch
+
+    monkeypatch.setattr(batch, "MAX_SPLITS", 0)
+    monkeypatch.setattr(critical, "MAX_SPLITS", 0)
+    m = load_model("cooperrider")
+    pts = [[m.wheelsets[0].conicity]]
+    blind = evaluate_points("cooperrider", None, (), ["conicity"], pts, 40.0, 90.0)
+    assert blind[0]["status"] == "stable-in-range"
+    seen = evaluate_points("cooperrider", None, (), ["conicity"], pts, 40.0, 90.0, verify=50)
+    assert seen[0]["critical_speed"] == pytest.approx(63.126, rel=1e-4)
+    assert not seen[0].get("_fast")        # restarted by the one-point solver from the instability found
+    st = run_study("cooperrider", ["conicity"], np.array(pts), 40.0, 90.0, workers=1, verify=50)
+    assert st.critical_speeds[0] == pytest.approx(63.126, rel=1e-4)
+
+
+def test_verify_leaves_correct_points_on_the_fast_path():
+    rng = np.random.default_rng(4)
+    pts = np.column_stack([rng.uniform(0.04, 0.12, 16), rng.uniform(3e6, 8e6, 16)])
+    a = evaluate_points("paper-18-100", "SAJ", (), ["conicity", "spring_set_lateral"], pts, 1.0, 100.0, verify=40)
+    b = evaluate_points("paper-18-100", "SAJ", (), ["conicity", "spring_set_lateral"], pts, 1.0, 100.0)
+    assert all(r.get("_fast") for r in a)
+    assert [r["critical_speed"] for r in a] == [r["critical_speed"] for r in b]

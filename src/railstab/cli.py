@@ -129,6 +129,10 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--range", dest="speed_range", default=DEFAULT_RANGE, metavar="VMIN:VMAX",
                     help=f"speed range of the critical-speed search (default {DEFAULT_RANGE})")
     st.add_argument("--tol", type=float, default=1e-6, help="relative tolerance (default 1e-6)")
+    st.add_argument("--verify", type=int, default=0, metavar="N",
+                    help="also check max Re p at N speeds below each point's result (eigenvalues only): a guard "
+                         "against windows of instability too narrow for the dip test, about N x 0.05 ms a point "
+                         "(default 0; the critical-speed command uses 200)")
     st.add_argument("--output", metavar="FILE", help="write the points as they finish: .csv (appended chunk by "
                     "chunk), or .parquet (written at the end; chunks go to FILE.parquet.partial.csv meanwhile)")
     st.add_argument("--resume", action="store_true", help="continue an interrupted study in --output")
@@ -344,7 +348,8 @@ def _cmd_study(args) -> int:
     overrides = [parse_override(s) for s in args.overrides]
     source = args.model or DEFAULT_MODEL
     bar = ProgressBar("study")
-    common = dict(variant=args.variant, overrides=overrides, tol=args.tol, output=args.output, resume=args.resume,
+    common = dict(variant=args.variant, overrides=overrides, tol=args.tol, verify=args.verify, output=args.output,
+                  resume=args.resume,
                   workers=args.workers, scheduler=args.scheduler, chunk=args.chunk, progress=bar)
     try:
         if args.vary:

@@ -475,8 +475,13 @@ def batch_formulation(mass, damping, creep, stiffness, valid=None, tol: float = 
     return a0, a1, zeros_ref - d_ref, valid, doubt
 
 
-def critical_speeds(system: ParametricSystem, points, vmin: float, vmax: float, tol: float = 1e-6) -> list:
+def critical_speeds(system: ParametricSystem, points, vmin: float, vmax: float, tol: float = 1e-6,
+                    verify: int = 0) -> list:
     """Critical speeds at many points of a parametric system (the study fast path).
+
+    With ``verify``, max Re p is also checked at that many speeds below each result
+    (geometric grid, eigenvalues only, as ``critical_speed(..., verify=N)``); a point where
+    it finds an instability is left to the one-point path, which restarts from it.
 
     Returns
     -------
@@ -501,6 +506,7 @@ def critical_speeds(system: ParametricSystem, points, vmin: float, vmax: float, 
     if not idx.size:
         return out
     res = batch_critical_speeds(a0[idx], a1[idx], cluster, vmin, vmax, tol)
+    suspect = _verify(a0[idx], a1[idx], cluster, res, vmin, vmax, verify) if verify else np.zeros(idx.size, bool)
     k = system.basis.shape[1]
     shaped = [t for t, st in enumerate(res.status) if st in ("ok", "unstable-at-low-end")]
     labels = {} if not shaped else dict(zip(shaped, mode_labels(system.model, res.vector[shaped, :k] @ system.basis.T,
@@ -517,5 +523,26 @@ def critical_speeds(system: ParametricSystem, points, vmin: float, vmax: float, 
                 rec["critical_speed"] = float(res.speed[t])
         elif st.startswith("error"):
             continue     # left to the one-point path, which reports it in its own words
+        if suspect[t]:
+            continue     # an instability below the result: the one-point path restarts from it
         out[i] = rec
     return out
+
+
+def _verify(a0, a1, cluster, res, vmin, vmax, n, block: int = 4096) -> np.ndarray:
+    """Points (of a batch result) where max Re p > 0 somewhere on n speeds below the result."""
+    from .critical_batch import _margins
+
+    suspect = np.zeros(len(res.status), dtype=bool)
+    todo = [t for t, st in enumerate(res.status) if st in ("ok", "stable-in-range")]
+    per = max(1, block // n)
+    for start in range(0, len(todo), per):
+        rows = np.array(todo[start:start + per])
+        tops = np.where(np.isnan(res.speed[rows]), vmax, res.speed[rows])
+        grid = np.array([np.geomspace(vmin, top, n + 2)[1:-1] for top in tops])        # (R, n)
+        mats = a0[rows][:, None] + a1[rows][:, None] * (1.0 / grid)[:, :, None, None]
+        w = np.linalg.eigvals(mats.reshape((-1,) + a0.shape[1:])).astype(complex)
+        w = np.take_along_axis(w, np.argsort(np.abs(w), axis=1, kind="stable")[:, cluster:], axis=1)
+        g = _margins(w).max(axis=1, initial=-np.inf).reshape(rows.size, n)
+        suspect[rows] = (g > 0).any(axis=1)
+    return suspect

@@ -232,7 +232,7 @@ def _path_count(note: str, fast_points: int, computed: int) -> str:
 
 
 def evaluate_points(source, variant, overrides, names, points, vmin, vmax, tol=1e-6, first_index=0,
-                    fast: bool = True):
+                    fast: bool = True, verify: int = 0):
     """Critical speeds at the given points (a picklable function: it runs in workers).
 
     With ``fast`` (the default), points are computed together on the parametric fast path
@@ -261,7 +261,7 @@ def evaluate_points(source, variant, overrides, names, points, vmin, vmax, tol=1
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    quick = critical_speeds(system, points, vmin, vmax, tol)
+                    quick = critical_speeds(system, points, vmin, vmax, tol, verify)
             except Exception:  # noqa: BLE001 - the one-point path below computes (and reports) them
                 quick = [None] * len(points)
     out = []
@@ -277,7 +277,7 @@ def evaluate_points(source, variant, overrides, names, points, vmin, vmax, tol=1
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 model = base.with_overrides([(n, float(v)) for n, v in zip(names, values)])
-                res = CriticalSpeedSolver(model).solve(vmin, vmax, tol=tol)
+                res = CriticalSpeedSolver(model).solve(vmin, vmax, tol=tol, verify=verify)
             rec["status"] = "ok" if res.status == "ok" else res.status
             if res.critical is not None:
                 rec.update(critical_speed=res.critical.speed, frequency_hz=res.critical.frequency_hz,
@@ -541,7 +541,7 @@ def _first(wait):
 def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: float, *, variant=None,
               overrides=(), tol: float = 1e-6, output: str | Path | None = None, resume: bool = False,
               workers: int | None = None, scheduler: str | None = None, chunk: int = 256, progress=None,
-              axes=None, distributions=None, fast: bool = True) -> Study:
+              axes=None, distributions=None, fast: bool = True, verify: int = 0) -> Study:
     """Critical speeds at every point of a study, in chunks, appended to ``output`` as they finish.
 
     Parameters
@@ -567,6 +567,10 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
     fast : bool
         Use the parametric fast path where the names allow it (:mod:`railstab.parametric`);
         False rebuilds the model at every point (the reference the fast path is tested against).
+    verify : int
+        Also check max Re p at this many speeds below each point's result (eigenvalues only,
+        as ``critical_speed(..., verify=N)``): a guard against windows of instability too
+        narrow for the dip test, at about N x 0.05 ms a point.
     """
     from .model import load_model
 
@@ -577,6 +581,8 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
         raise RequestError("each point needs one value per parameter")
     if not 0 < tol < 0.1:
         raise RequestError(f"--tol: expected a tolerance between 0 and 0.1, got {tol!r}")
+    if not (isinstance(verify, int) and 0 <= verify <= 100_000):
+        raise RequestError(f"--verify: expected 0 to 100000 speeds, got {verify!r}")
     vmin, vmax = check_range(float(vmin), float(vmax), tol)
     base = load_model(source, variant=variant, overrides=list(overrides))   # validates the base model early
     specs = list(axes or []) + list(distributions or [])
@@ -611,7 +617,8 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
         import json
 
         stamp = hashlib.sha256(np.ascontiguousarray(points).tobytes() + json.dumps(
-            [str(source), variant, [list(map(str, o)) for o in overrides], list(names), vmin, vmax, tol]).encode()
+            [str(source), variant, [list(map(str, o)) for o in overrides], list(names), vmin, vmax, tol]
+            + ([verify] if verify else [])).encode()
         ).hexdigest()
         side = (parquet or out_path).with_name((parquet or out_path).name + ".study")
         if parquet is not None and resume and parquet.exists() and not out_path.exists():
@@ -660,7 +667,7 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
             while submitted < len(chunks) and len(inflight) < window:
                 c = chunks[submitted]
                 fut = submit(_evaluate_indexed, src, variant, list(overrides), list(names), points[c].tolist(),
-                             c.tolist(), vmin, vmax, tol, fast)
+                             c.tolist(), vmin, vmax, tol, fast, verify)
                 inflight[fut] = submitted
                 submitted += 1
             fut = first_done(list(inflight))
@@ -755,8 +762,8 @@ def _watch_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def _evaluate_indexed(source, variant, overrides, names, values, indices, vmin, vmax, tol, fast=True):
-    recs = evaluate_points(source, variant, overrides, names, values, vmin, vmax, tol, fast=fast)
+def _evaluate_indexed(source, variant, overrides, names, values, indices, vmin, vmax, tol, fast=True, verify=0):
+    recs = evaluate_points(source, variant, overrides, names, values, vmin, vmax, tol, fast=fast, verify=verify)
     for rec, i in zip(recs, indices):
         rec["point"] = i
     return recs
