@@ -8,7 +8,7 @@ same points with the model rebuilt at every point (``fast=False``), in the same 
 * the wheel radius (rolling radius and Hertz contact of both wheelsets: rebuilt elements), sampled;
 * the normal load of the Hertz contact (loaded against empty), sampled;
 * a 20 x 100 grid of wheel radius x conicity (the rebuilt wheelsets are reused along the grid);
-* the semi-wheelbase, which moves the rigid axle boxes (L changes: the whole model is rebuilt).
+* the semi-wheelbase, which moves the rigid axle boxes (L and its null-space basis change per point).
 
 Run:  OPENBLAS_NUM_THREADS=1 python bench/bench_study_paths.py [--points N]
 """
@@ -44,7 +44,7 @@ def main():
         ("normal load of the Hertz contact, sampled", ["wheelsets.*.creep.hertz.normal_load"],
          rng.uniform(5e4, 1.1e5, (n, 1))),
         ("wheel_radius x conicity grid (20 x 100)", [a.name for a in axes], grid_points(axes)),
-        ("semi_wheelbase (rigid axle boxes move)", ["semi_wheelbase"], rng.uniform(0.85, 1.0, (n // 4, 1))),
+        ("semi_wheelbase (rigid axle boxes move)", ["semi_wheelbase"], rng.uniform(0.85, 1.0, (n, 1))),
     ]
     for _, names, pts, *_ in cases:      # warm up: imports, caches of the base model
         rate(names, pts[:8], True)

@@ -99,7 +99,6 @@ def test_a_parameter_entering_with_a_minus_sign(tmp_path):
 
 
 @pytest.mark.parametrize("names, why", [
-    (["semi_wheelbase"], "rigid connection"),        # moves the rigid axle boxes: L changes
     (["conicity", "wheelsets.*.conicity"], "both"),  # one field set twice
     (["connections.springset-L.between"], "number"),
     (["model.speed"], "not a field"),
@@ -383,8 +382,8 @@ def test_the_summary_says_how_many_points_took_the_fast_path():
     st = run_study("paper-18-100", ["spring_set_lateral"], np.array([[5e6], [6e6]]), 1.0, 100.0,
                    variant="SAJ", workers=1)
     assert st.path == "parametric fast path (every point computed)"
-    st = run_study("paper-18-100", ["semi_wheelbase"], np.array([[0.9]]), 1.0, 100.0, variant="SAJ", workers=1)
-    assert st.path.startswith("model rebuilt at every point: semi_wheelbase changes")
+    st = run_study("paper-18-100", ["model.speed"], np.array([[20.0]]), 1.0, 100.0, variant="SAJ", workers=1)
+    assert st.path.startswith("model rebuilt at every point: model.speed sets")
 
 
 def test_a_chunk_stable_throughout_with_rebuilt_elements_stays_on_the_fast_path():
@@ -434,3 +433,74 @@ def test_verify_leaves_correct_points_on_the_fast_path():
     b = evaluate_points("paper-18-100", "SAJ", (), ["conicity", "spring_set_lateral"], pts, 1.0, 100.0)
     assert all(r.get("_fast") for r in a)
     assert [r["critical_speed"] for r in a] == [r["critical_speed"] for r in b]
+
+
+
+@pytest.mark.parametrize("variant, names, values", [
+    # the rigid axle boxes of SAJ move with the semi-wheelbase and the journal spacing: L changes
+    ("SAJ", ["semi_wheelbase", "journal_half_spacing"], [[0.85, 1.0], [1.0, 1.1], [0.925, 1.018], [0.85, 1.1]]),
+    ("SAJ+SCX", ["semi_wheelbase", "conicity"], [[0.85, 0.05], [0.85, 0.1], [1.0, 0.2]]),
+])
+def test_moving_constraints_give_the_rebuilt_model(variant, names, values):
+    m = load_model("paper-18-100", variant=variant)
+    system = ParametricSystem(m, names)
+    assert system.moving
+    pts = np.array(values)
+    red, ok, per_point = system._reduced(pts)
+    assert ok.all()
+    a0, a1, cluster, ok, doubt = batch_formulation(red["mass"], red["damping"], red["creep_damping"],
+                                                   red["stiffness"] + red["creep_stiffness"], ok)
+    assert ok.all()
+    for i, p in enumerate(pts):
+        form = deflate(formulate(assemble(m.with_overrides(list(zip(names, map(float, p))))), "nullspace"))
+        assert cluster == form.physical_zeros
+        for v in (3.0, 40.0):
+            mine, ref = np.linalg.eigvals(a0[i] + a1[i] / v), form.eigenvalues_at(v)
+            assert match_eigenvalues(mine, ref).max() <= 1e-9 * np.abs(ref).max()
+    assert _compare_with_solver(m, names, pts, 1.0, 100.0) == {"ok"}
+
+
+RANK_CHANGE = """
+[model]
+name = "two rigid longitudinal links"
+[parameters]
+b1 = 0.5
+b2 = -0.5
+[[wheelsets]]
+name = "ws"
+mass = 1022.0
+yaw_inertia = 678.0
+spin_inertia = 80.0
+dofs = ["x", "y", "yaw"]
+rolling_radius = 0.425
+half_contact_distance = 0.75
+conicity = 0.15
+creep = { f11 = 1.0e7, f22 = 0.9e7 }
+[[connections]]
+name = "k"
+between = ["ws", "ground"]
+stiffness = { y = 3.6e6, yaw = 2.8e6 }
+[[connections]]
+name = "link1"
+between = ["ws", "ground"]
+at = [[0, "b1"], [0, "b1"]]
+rigid = ["x"]
+[[connections]]
+name = "link2"
+between = ["ws", "ground"]
+at = [[0, "b2"], [0, "b2"]]
+rigid = ["x"]
+"""
+
+
+def test_moving_constraints_that_change_the_rank_are_left_to_the_rebuild(tmp_path):
+    path = tmp_path / "links.toml"
+    path.write_text(RANK_CHANGE)
+    pts = [[0.5, -0.5], [0.5, 0.5], [0.3, -0.6]]        # the second makes the two rows of L equal
+    fast = evaluate_points(str(path), None, (), ["b1", "b2"], pts, 1.0, 100.0)
+    slow = evaluate_points(str(path), None, (), ["b1", "b2"], pts, 1.0, 100.0, fast=False)
+    assert [r["status"] for r in fast] == [r["status"] for r in slow]
+    assert [bool(r.get("_fast")) for r in fast] == [True, False, True]
+    for a, b in zip(fast, slow):
+        if b["critical_speed"] is not None:
+            assert a["critical_speed"] == pytest.approx(b["critical_speed"], rel=2e-6)

@@ -17,10 +17,14 @@ point costs milliseconds of Python; here it is done once:
   state matrices (:func:`railstab.formulation.zero_structure`, :func:`~railstab.formulation.deflate`)
   are computed for all points with stacked LAPACK calls.
 
-Points this cannot take (a value the model's validation might refuse, a different number
-of zero eigenvalues, a non-finite matrix) are left to the one-point path, which reports
-them exactly as a plain rebuild would.  Names that set any other field (a geometry, a
-creep coefficient derived from Hertz contact, a constraint) make the whole study use the
+Names that set other numbers of a body, wheelset or elastic or rigid connection (a radius,
+an attachment point, an input of Hertz contact) make those elements *rebuilt*: validated
+again per point by the model's own element rules and assembled again (remembered across a
+grid); when a rebuilt connection is rigid its rows of L, hence the null-space basis, are
+recomputed per point too.  Points this cannot take (a value the model's validation might
+refuse, a different number of zero eigenvalues or rank of L, a non-finite matrix) are left
+to the one-point path, which reports them exactly as a plain rebuild would.  Names that set
+something else (a generic constraint, ``model.speed``) make the whole study use the
 one-point path (:class:`NotParametric`).
 """
 
@@ -103,8 +107,8 @@ class ParametricSystem:
     Raises
     ------
     NotParametric
-        When a name sets something the constraints depend on (a rigid connection, a generic
-        constraint) or that is not a field of an element (``model.speed``).
+        When a name sets something that is not a field of a body, wheelset or connection (a
+        generic constraint's coefficient, ``model.speed``).
     """
 
     def __init__(self, model: Model, names):
@@ -134,11 +138,9 @@ class ParametricSystem:
                     settings.append((ekey, kind[0], sign, i, kind[1]))
                 here.append((key, ekey, kind))
             assigned.append(here)
-        for ekey, name in rebuilt.items():
-            e = elements[ekey]
-            if getattr(e, "rigid", ()):
-                raise NotParametric(f"{name} changes {ekey}, a rigid connection: the constraints L would change")
         self.rebuilt = list(rebuilt)
+        #: Rebuilt rigid connections: their rows of L, hence the null-space basis, change with the point.
+        self.moving = [ekey for ekey in rebuilt if getattr(elements[ekey], "rigid", ())]
         # a "structural" name sets a field that is no coefficient; its values reach the rebuilt
         # elements through the rebuild, the others' as coefficients (also of rebuilt elements)
         structural = [any(kind is None for _, _, kind in here) for here in assigned]
@@ -163,7 +165,9 @@ class ParametricSystem:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             kept, _, _ = _constraints(_Constraints(lmat, lnames))
+        self.constraints, self.constraint_names = lmat, list(lnames)
         self.basis = _null_basis(kept, n)
+        self.fixed_full = fixed
         nb = self.basis
         self.fixed = {mname: nb.T @ x @ nb for mname, x in fixed.items()}
         self.patterns = {mname: np.array([nb.T @ t.pattern @ nb for t in self.terms if t.matrix == mname])
@@ -224,9 +228,7 @@ class ParametricSystem:
         """(rebuilt elements, their terms with reduced patterns, their label scales) at one
         point, remembered by the values of the structural names (grids repeat them); None
         where the model refuses the point."""
-        from .assembly import body_terms, connection_terms, wheelset_terms
         from .errors import ModelError
-        from .labels import coordinate_scales
 
         key = tuple(float(v) for v, t in zip(point, self._touches) if t)
         if key in self._cache:
@@ -236,30 +238,60 @@ class ParametricSystem:
         except (ModelError, ArithmeticError, ValueError):   # the full rebuild reports it in its words
             hit = None
         else:
-            nb = self.basis
-            values = {ekey: _values(e) for ekey, e in elems.items()}
-            set_here = {(ekey, fname) for ekey, fname, _, _, _ in self.settings if ekey in elems}
-            n = len(self.index)
-            fixed = {mname: np.zeros((n, n)) for mname in MATRICES}
-            terms = []       # terms that read a field the point sets as a coefficient, with reduced patterns
-            for ekey, e in elems.items():
-                if ekey.startswith("connections"):
-                    ts = connection_terms(self.model, e, self.index)[0]
-                else:
-                    ts = body_terms(e, self.index) + (wheelset_terms(e, self.index) if e.is_wheelset else [])
-                for t in ts:
-                    if any((ekey, f) in set_here for f in t.fields):
-                        terms.append((t.matrix, t.element, t.coefficient, nb.T @ t.pattern @ nb))
-                    else:
-                        fixed[t.matrix] += t.coefficient(values[ekey]) * t.pattern
-            with np.errstate(all="ignore"):
-                fixed = {m: nb.T @ x @ nb for m, x in fixed.items()}
-            scales = coordinate_scales(self.model_at(point, elems, coefficients=False))
-            hit = (elems, terms, values, scales, fixed)
+            hit = self._hit(point, elems)
         if len(self._cache) >= CACHE_SIZE:     # sampled studies repeat no values: keep memory bounded
             self._cache.clear()
         self._cache[key] = hit
         return hit
+
+    def _hit(self, point, elems):
+        from .assembly import body_terms, connection_terms, wheelset_terms
+        from .labels import coordinate_scales
+
+        nb, rows_of = self.basis, {}
+        if self.moving:
+            # the rows of L of the rebuilt rigid connections, at this point; the same rank is needed to
+            # stack the point with the others (else the full rebuild takes it)
+            lmat = self.constraints.copy()
+            for ekey in self.moving:
+                _, rows, names = connection_terms(self.model, elems[ekey], self.index)
+                rows_of.update(zip(names, rows))
+            for r, name in enumerate(self.constraint_names):
+                if name in rows_of:
+                    lmat[r] = rows_of[name]
+            if not np.all(np.isfinite(lmat)):
+                return None
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                kept, _, _ = _constraints(_Constraints(lmat, self.constraint_names))
+            if len(self.index) - kept.shape[0] != self.basis.shape[1]:
+                return None
+            nb = _null_basis(kept, len(self.index))
+        values = {ekey: _values(e) for ekey, e in elems.items()}
+        set_here = {(ekey, fname) for ekey, fname, _, _, _ in self.settings if ekey in elems}
+        n = len(self.index)
+        fixed = {mname: np.zeros((n, n)) for mname in MATRICES}
+        terms = []       # terms that read a field the point sets as a coefficient, with reduced patterns
+        for ekey, e in elems.items():
+            if ekey.startswith("connections"):
+                ts = connection_terms(self.model, e, self.index)[0]
+            else:
+                ts = body_terms(e, self.index) + (wheelset_terms(e, self.index) if e.is_wheelset else [])
+            for t in ts:
+                if any((ekey, f) in set_here for f in t.fields):
+                    terms.append((t.matrix, t.element, t.coefficient, nb.T @ t.pattern @ nb))
+                else:
+                    fixed[t.matrix] += t.coefficient(values[ekey]) * t.pattern
+        patterns = None
+        if self.moving:       # this point's basis: the model's fixed terms and coefficient patterns too
+            for m in MATRICES:
+                fixed[m] += self.fixed_full[m]
+            patterns = {m: np.array([nb.T @ t.pattern @ nb for t in self.terms if t.matrix == m])
+                        for m in MATRICES}
+        with np.errstate(all="ignore"):
+            fixed = {m: nb.T @ x @ nb for m, x in fixed.items()}
+        scales = coordinate_scales(self.model_at(point, elems, coefficients=False))
+        return (elems, terms, values, scales, fixed, nb if self.moving else None, patterns)
 
     def _rebuilt_matrices(self, points, ok):
         """N^T X N of the rebuilt elements' terms at every point (P, k, k), with the
@@ -277,7 +309,7 @@ class ParametricSystem:
             per_point[p] = hit
             groups.setdefault(id(hit), []).append(int(p))
         for members in groups.values():
-            elems, terms, base, _, fixed = per_point[members[0]]
+            elems, terms, base, _, fixed, _, _ = per_point[members[0]]
             rows = np.array(members)
             for mname in MATRICES:
                 out[mname][rows] += fixed[mname]
@@ -293,6 +325,12 @@ class ParametricSystem:
                     out[matrix][rows] += coef[:, None, None] * reduced
         return out, per_point
 
+    def bases(self, per_point) -> np.ndarray | None:
+        """The null-space basis N of each point (P, n, k) when the constraints move, else None."""
+        if not self.moving:
+            return None
+        return np.array([self.basis if h is None else h[5] for h in per_point])
+
     def reduced_matrices(self, points) -> tuple[dict, np.ndarray]:
         """N^T X N of M, B, C, F1, K at every point, shape (P, k, k) each, and the valid points."""
         red, ok, _ = self._reduced(points)
@@ -307,8 +345,17 @@ class ParametricSystem:
         for mname in MATRICES:
             coefs = [np.broadcast_to(np.asarray(t.coefficient(values[t.element]), dtype=float), (npts,))
                      for t in self.terms if t.matrix == mname]
-            base = np.broadcast_to(self.fixed[mname], (npts,) + self.fixed[mname].shape)
             with np.errstate(all="ignore"):
+                if self.moving:
+                    # each point's own basis: the fixed part is in extra, the coefficient patterns per point
+                    base = np.zeros_like(extra[mname])
+                    if coefs:
+                        c = np.stack(coefs, axis=1)
+                        for p in np.flatnonzero(ok):
+                            base[p] = np.tensordot(c[p], per_point[p][6][mname], axes=1)
+                    out[mname] = base + extra[mname]
+                    continue
+                base = np.broadcast_to(self.fixed[mname], (npts,) + self.fixed[mname].shape)
                 if coefs:
                     base = base + np.einsum("pt,tij->pij", np.stack(coefs, axis=1), self.patterns[mname])
                 out[mname] = base + extra[mname] if extra is not None else base
@@ -509,7 +556,12 @@ def critical_speeds(system: ParametricSystem, points, vmin: float, vmax: float, 
     suspect = _verify(a0[idx], a1[idx], cluster, res, vmin, vmax, verify) if verify else np.zeros(idx.size, bool)
     k = system.basis.shape[1]
     shaped = [t for t, st in enumerate(res.status) if st in ("ok", "unstable-at-low-end")]
-    labels = {} if not shaped else dict(zip(shaped, mode_labels(system.model, res.vector[shaped, :k] @ system.basis.T,
+    if system.moving:       # each point's own null-space basis maps its eigenvectors to q
+        nbs = system.bases([per_point[idx[t]] for t in shaped])
+        shapes = np.einsum("pnk,pk->pn", nbs, res.vector[shaped, :k]) if shaped else np.zeros((0, 0))
+    else:
+        shapes = res.vector[shaped, :k] @ system.basis.T
+    labels = {} if not shaped else dict(zip(shaped, mode_labels(system.model, shapes,
                                           system.coordinate_scales(
                                               points[idx[shaped]],
                                               None if per_point is None else [per_point[idx[t]] for t in shaped]))))
