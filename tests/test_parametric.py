@@ -103,7 +103,7 @@ def test_a_parameter_entering_with_a_minus_sign(tmp_path):
     (["connections.springset-L.between"], "number"),
     (["model.speed"], "not a field"),
 ])
-def test_what_changes_the_constraints_or_is_no_field_is_refused(names, why):
+def test_names_that_set_no_element_field_or_one_field_twice_are_refused(names, why):
     with pytest.raises(NotParametric, match=why):
         ParametricSystem(load_model("paper-18-100", variant="SAJ"), names)
 
