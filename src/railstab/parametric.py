@@ -234,11 +234,9 @@ class ParametricSystem:
         if key in self._cache:
             return self._cache[key]
         try:
-            elems = self.rebuilt_elements(point)
-        except (ModelError, ArithmeticError, ValueError):   # the full rebuild reports it in its words
-            hit = None
-        else:
-            hit = self._hit(point, elems)
+            hit = self._hit(point, self.rebuilt_elements(point))
+        except (ModelError, ArithmeticError, ValueError, np.linalg.LinAlgError):
+            hit = None      # the full rebuild reports it in its own words
         if len(self._cache) >= CACHE_SIZE:     # sampled studies repeat no values: keep memory bounded
             self._cache.clear()
         self._cache[key] = hit
