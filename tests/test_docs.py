@@ -19,16 +19,18 @@ def test_docstring_examples(name):
     assert result.attempted > 0
 
 
-def test_readme_python_snippet_runs(capsys):
+def test_readme_python_snippet_runs(capsys, tmp_path, monkeypatch):
     pytest.importorskip("matplotlib")
     import matplotlib
 
     matplotlib.use("Agg")
     text = (Path(__file__).parents[1] / "README.md").read_text()
+    monkeypatch.chdir(tmp_path)          # the snippet writes its study to grid.csv
     block = re.search(r"```python\n(.*?)```", text, re.S).group(1)
     exec(compile(block, "README.md", "exec"), {})
     out = capsys.readouterr().out
     assert "UNSTABLE" in out and "critical speed" in out
+    assert "parametric fast path" in out and (tmp_path / "grid.csv").exists()
 
 
 def test_readme_starts_with_the_two_commands():
