@@ -63,6 +63,9 @@ def test_paper_model_matrices_with_constraints_and_wildcards():
             assert np.allclose(red[k][i], v, rtol=1e-12, atol=1e-12 * np.abs(v).max()), k
 
 
+# Test models: masses, inertias, radius, contact distance and springs are those of the bundled
+# wheelset model (DTU Cooperrider parameter set, see src/railstab/models/wheelset.toml); the creep
+# coefficients f11, f22 are round values of the size of its Kalker coefficients, chosen.
 NEGATED = """
 [model]
 name = "negated"
@@ -304,7 +307,38 @@ def test_labels_of_many_shapes_equal_the_one_shape_labels(seed, name, sparsity):
     shapes[1] = np.abs(shapes[1].real)                    # equal amplitudes in a group
     shapes[2, :] = 1.0
     scales = coordinate_scales(m)
-    assert mode_labels(m, shapes, scales) == [mode_label(m, s, scales) for s in shapes]
+    expected = [_label_by_loops(m, s, scales) for s in shapes]
+    assert mode_labels(m, shapes, scales) == expected
+    assert [mode_label(m, s, scales) for s in shapes] == expected
+
+
+def _label_by_loops(model, shape, scales):
+    """The label rule written out independently with plain loops over bodies and dofs."""
+    import math
+
+    from railstab.labels import MAX_GROUPS, SHARE, TIE
+
+    words = {True: {"x": "longitudinal", "y": "sway", "spin": "spin", "yaw": "hunting"},
+             False: {"x": "longitudinal", "y": "sway", "yaw": "yaw"}}
+    order = {"y": 0, "yaw": 1, "x": 2, "spin": 3}
+    amp = np.abs(shape) * scales
+    top = float(amp.max())
+    if top == 0.0 or not math.isfinite(top):
+        return "no motion"
+    groups, wheelset, i = {}, {}, 0
+    for b in model.bodies:
+        for d in b.dofs:
+            g = groups.setdefault(b.label_of(d), {})
+            g[d] = max(g.get(d, 0.0), amp[i])
+            wheelset[b.label_of(d)] = b.is_wheelset
+            i += 1
+    ranked = sorted(groups.items(), key=lambda kv: -math.floor(max(kv[1].values()) / top / TIE))
+    parts = []
+    for label, dofs in ranked[:MAX_GROUPS]:
+        big = sorted((d for d, a in dofs.items() if a >= SHARE * top), key=order.get)
+        if big:
+            parts.append(f"{label} " + " and ".join(words[wheelset[label]][d] for d in big))
+    return ", ".join(parts)
 
 
 SYMMETRIC = """[model]

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .critical import DIP_MARGIN, MAX_ITER, MAX_SPLITS, MIN_SPLIT, _scan_speeds, hermite_bracket_root
+from .critical import DIP_MARGIN, MAX_ITER, MAX_SPLITS, MIN_SPLIT, _margins, _scan_speeds, hermite_bracket_root
 from .modes import MAX_EIGENVALUE, NEUTRAL_TOL
 
 __all__ = ["BatchCriticalSpeeds", "batch_critical_speeds"]
@@ -80,10 +80,6 @@ class _Samples:
         parts = [p for p in parts if p is not None and p.idx.size]
         joined = _Samples(*(np.concatenate([getattr(p, k) for p in parts]) for k in _Samples.__slots__))
         return joined.take(np.argsort(joined.idx, kind="stable"))
-
-
-def _margins(ev):
-    return ev.real - NEUTRAL_TOL * np.abs(ev)
 
 
 class _Family:

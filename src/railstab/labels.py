@@ -103,46 +103,31 @@ def mode_label(model: Model, shape: np.ndarray, scales: np.ndarray | None = None
     """A plain label of a mode shape gamma (complex, one entry per coordinate).
 
     ``scales`` (:func:`coordinate_scales`) and ``groups`` (:func:`label_groups`) may be
-    given when many shapes of one model are labelled."""
+    given when many shapes of one model are labelled (or use :func:`mode_labels`)."""
     if scales is None:
         scales = coordinate_scales(model)
-    dofs, of, names, wheelset = groups if groups is not None else label_groups(model)
-    amp_array = np.abs(shape) * scales
-    top = float(amp_array.max()) if amp_array.size else 0.0
-    amp = amp_array.tolist()
-    if top == 0.0 or not math.isfinite(top):
-        return "no motion"
-    per: list[dict[str, float]] = [{} for _ in names]
-    for a, g, d in zip(amp, of, dofs):
-        got = per[g]
-        got[d] = max(got.get(d, 0.0), a)
-    ranked = sorted(range(len(names)), key=lambda g: -math.floor(max(per[g].values()) / top / TIE))
-    parts = []
-    for g in ranked[:MAX_GROUPS]:
-        big = [d for d, a in per[g].items() if a >= SHARE * top]
-        if not big:
-            continue
-        words = _WORDS_WHEELSET if wheelset[g] else _WORDS_BODY
-        big.sort(key=lambda d: _ORDER[d])
-        parts.append(f"{names[g]} " + " and ".join(words[d] for d in big))
-    return ", ".join(parts)
+    return mode_labels(model, np.asarray(shape)[None], scales, groups)[0]
 
 
 def mode_labels(model: Model, shapes: np.ndarray, scales: np.ndarray, groups=None) -> list[str]:
-    """:func:`mode_label` of many shapes at once, shapes (P, n) and scales (P, n) or (n,).
+    """Labels of many mode shapes at once, shapes (P, n) and scales (P, n) or (n,).
 
-    The same rule, with the amplitudes compared for all shapes in array operations; each
-    distinct outcome (groups ranked, amplitudes above :data:`SHARE`) is worded once."""
+    The rule of the module: per body group (and degree of freedom) the largest scaled
+    amplitude; groups ranked by it (within :data:`TIE` in file order), at most
+    :data:`MAX_GROUPS`, each naming its degrees of freedom at :data:`SHARE` of the largest
+    amplitude or more.  Amplitudes are compared in array operations; each distinct outcome
+    is worded once."""
     dofs, of, names, wheelset = groups if groups is not None else label_groups(model)
     amp = np.abs(np.atleast_2d(shapes)) * scales
     npts = amp.shape[0]
     if not amp.shape[1]:
         return ["no motion"] * npts
     cells = list(dict.fromkeys(zip(of, dofs)))          # (group, dof) in order of appearance
-    cell_amp = np.stack([amp[:, [i for i, c in enumerate(zip(of, dofs)) if c == cell]].max(axis=1)
-                         for cell in cells], axis=1)
-    group_amp = np.stack([cell_amp[:, [k for k, c in enumerate(cells) if c[0] == g]].max(axis=1)
-                          for g in range(len(names))], axis=1)
+    cell_of = np.array([cells.index(c) for c in zip(of, dofs)])
+    cell_amp = np.zeros((npts, len(cells)))
+    np.maximum.at(cell_amp.T, cell_of, amp.T)           # largest amplitude per (group, dof)
+    group_amp = np.zeros((npts, len(names)))
+    np.maximum.at(group_amp.T, np.array([g for g, _ in cells]), cell_amp.T)
     top = amp.max(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         level = np.floor(group_amp / np.where(top > 0, top, 1.0)[:, None] / TIE)

@@ -42,7 +42,7 @@ import numpy as np
 from .assembly import assemble
 from .errors import RailstabWarning, RequestError
 from .formulation import Formulation, formulate
-from .labels import coordinate_scales, dominant_coordinates, mode_label
+from .labels import coordinate_scales, dominant_coordinates, mode_labels
 from .model import Model, load_model
 
 __all__ = [
@@ -371,13 +371,18 @@ def analyse(formulation: Formulation, model: Model, speed: float) -> ModalAnalys
     for note in notes:
         warnings.warn(note, RailstabWarning, stacklevel=3)
     scales = coordinate_scales(model)
+    order = _order(w, kinds)
+    shapes = {i: normalise_shape(gamma[:, i]) for i in order}
+    physical = [i for i in order if kinds[i] == "physical"]
+    labels = dict(zip(physical, mode_labels(model, np.array([shapes[i] for i in physical]).reshape(
+        len(physical), -1), scales))) if physical else {}
     out = []
-    for j, i in enumerate(_order(w, kinds), start=1):
+    for j, i in enumerate(order, start=1):
         p = complex(w[i])
-        shape = normalise_shape(gamma[:, i])
+        shape = shapes[i]
         kind = kinds[i]
         if kind == "physical":
-            label = mode_label(model, shape, scales)
+            label = labels[i]
             dom = dominant_coordinates(model, shape, scales)
         elif kind == "zero":
             label, dom = "constant process (p = 0)", []

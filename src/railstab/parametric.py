@@ -33,12 +33,13 @@ from __future__ import annotations
 import dataclasses
 import re
 import warnings
+from typing import NamedTuple
 
 import numpy as np
 
 from .assembly import MATRICES, _values, assembly_terms, element_key
 from .formulation import ZERO_RANK_TOL, _constraints, _null_basis
-from .model import Model, _apply_override, _copy_tree
+from .model import Connection, Model, _apply_override, _copy_tree
 
 __all__ = ["ParametricSystem", "NotParametric", "SUPPORTED_FIELDS", "batch_formulation", "critical_speeds"]
 
@@ -60,6 +61,19 @@ SUPPORTED_FIELDS = {
 CACHE_SIZE = 256
 
 _KEY_RE = re.compile(r"^(bodies|wheelsets|connections)\[([^\]]+)\]\.(.+)$")
+
+
+class _Rebuild(NamedTuple):
+    """The rebuilt elements at one point and what the study needs of them."""
+
+    elements: dict            # element key -> the element validated with the point's values
+    terms: list               # (matrix, element key, coefficient, reduced pattern) of the terms reading a
+                              # field the study sets as a coefficient
+    values: dict              # element key -> its field values
+    scales: np.ndarray        # label scales (coordinate_scales) of the model with these elements
+    fixed: dict               # matrix -> N^T (the other terms) N
+    basis: np.ndarray | None  # the point's own null-space basis N when the constraints move
+    patterns: dict | None     # and the coefficient patterns reduced with it
 
 
 class NotParametric(Exception):
@@ -224,10 +238,9 @@ class ParametricSystem:
                     out[where] = _connection(e, res, bodies, self.model.source, where)
         return out
 
-    def _rebuilt_at(self, point):
-        """(rebuilt elements, their terms with reduced patterns, their label scales) at one
-        point, remembered by the values of the structural names (grids repeat them); None
-        where the model refuses the point."""
+    def _rebuilt_at(self, point) -> _Rebuild | None:
+        """The rebuilt elements at one point, remembered by the values of the structural names
+        (grids repeat them); None where the model refuses the point."""
         from .errors import ModelError
 
         key = tuple(float(v) for v, t in zip(point, self._touches) if t)
@@ -242,18 +255,24 @@ class ParametricSystem:
         self._cache[key] = hit
         return hit
 
-    def _hit(self, point, elems):
+    def _hit(self, point, elems) -> _Rebuild | None:
         from .assembly import body_terms, connection_terms, wheelset_terms
         from .labels import coordinate_scales
 
-        nb, rows_of = self.basis, {}
+        n = len(self.index)
+        element_terms, rows_of = {}, {}
+        for ekey, e in elems.items():
+            if isinstance(e, Connection):
+                element_terms[ekey], rows, names = connection_terms(self.model, e, self.index)
+                rows_of.update(zip(names, rows))
+            else:
+                element_terms[ekey] = body_terms(e, self.index) + (wheelset_terms(e, self.index)
+                                                                   if e.is_wheelset else [])
+        nb = self.basis
         if self.moving:
             # the rows of L of the rebuilt rigid connections, at this point; the same rank is needed to
             # stack the point with the others (else the full rebuild takes it)
             lmat = self.constraints.copy()
-            for ekey in self.moving:
-                _, rows, names = connection_terms(self.model, elems[ekey], self.index)
-                rows_of.update(zip(names, rows))
             for r, name in enumerate(self.constraint_names):
                 if name in rows_of:
                     lmat[r] = rows_of[name]
@@ -262,19 +281,14 @@ class ParametricSystem:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 kept, _, _ = _constraints(_Constraints(lmat, self.constraint_names))
-            if len(self.index) - kept.shape[0] != self.basis.shape[1]:
+            if n - kept.shape[0] != self.basis.shape[1]:
                 return None
-            nb = _null_basis(kept, len(self.index))
+            nb = _null_basis(kept, n)
         values = {ekey: _values(e) for ekey, e in elems.items()}
         set_here = {(ekey, fname) for ekey, fname, _, _, _ in self.settings if ekey in elems}
-        n = len(self.index)
         fixed = {mname: np.zeros((n, n)) for mname in MATRICES}
-        terms = []       # terms that read a field the point sets as a coefficient, with reduced patterns
-        for ekey, e in elems.items():
-            if ekey.startswith("connections"):
-                ts = connection_terms(self.model, e, self.index)[0]
-            else:
-                ts = body_terms(e, self.index) + (wheelset_terms(e, self.index) if e.is_wheelset else [])
+        terms = []
+        for ekey, ts in element_terms.items():
             for t in ts:
                 if any((ekey, f) in set_here for f in t.fields):
                     terms.append((t.matrix, t.element, t.coefficient, nb.T @ t.pattern @ nb))
@@ -289,7 +303,7 @@ class ParametricSystem:
         with np.errstate(all="ignore"):
             fixed = {m: nb.T @ x @ nb for m, x in fixed.items()}
         scales = coordinate_scales(self.model_at(point, elems, coefficients=False))
-        return (elems, terms, values, scales, fixed, nb if self.moving else None, patterns)
+        return _Rebuild(elems, terms, values, scales, fixed, nb if self.moving else None, patterns)
 
     def _rebuilt_matrices(self, points, ok):
         """N^T X N of the rebuilt elements' terms at every point (P, k, k), with the
@@ -307,17 +321,17 @@ class ParametricSystem:
             per_point[p] = hit
             groups.setdefault(id(hit), []).append(int(p))
         for members in groups.values():
-            elems, terms, base, _, fixed, _, _ = per_point[members[0]]
+            hit = per_point[members[0]]
             rows = np.array(members)
             for mname in MATRICES:
-                out[mname][rows] += fixed[mname]
-            if not terms:
+                out[mname][rows] += hit.fixed[mname]
+            if not hit.terms:
                 continue
-            values = {ekey: dict(v) for ekey, v in base.items()}
+            values = {ekey: dict(v) for ekey, v in hit.values.items()}
             for ekey, fname, sign, i, _ in self.settings:
                 if ekey in values:
                     values[ekey][fname] = sign * points[rows, i]
-            for matrix, element, coefficient, reduced in terms:
+            for matrix, element, coefficient, reduced in hit.terms:
                 coef = np.broadcast_to(np.asarray(coefficient(values[element]), dtype=float), (rows.size,))
                 with np.errstate(all="ignore"):
                     out[matrix][rows] += coef[:, None, None] * reduced
@@ -327,7 +341,7 @@ class ParametricSystem:
         """The null-space basis N of each point (P, n, k) when the constraints move, else None."""
         if not self.moving:
             return None
-        return np.array([self.basis if h is None else h[5] for h in per_point])
+        return np.array([self.basis if h is None else h.basis for h in per_point])
 
     def reduced_matrices(self, points) -> tuple[dict, np.ndarray]:
         """N^T X N of M, B, C, F1, K at every point, shape (P, k, k) each, and the valid points."""
@@ -350,7 +364,7 @@ class ParametricSystem:
                     if coefs:
                         c = np.stack(coefs, axis=1)
                         for p in np.flatnonzero(ok):
-                            base[p] = np.tensordot(c[p], per_point[p][6][mname], axes=1)
+                            base[p] = np.tensordot(c[p], per_point[p].patterns[mname], axes=1)
                     out[mname] = base + extra[mname]
                     continue
                 base = np.broadcast_to(self.fixed[mname], (npts,) + self.fixed[mname].shape)
@@ -376,7 +390,7 @@ class ParametricSystem:
             ch = changed.get(key)
             if not ch:
                 return e
-            if hasattr(e, "rigid"):
+            if isinstance(e, Connection):
                 kw = {"stiffness": dict(e.stiffness), "damping": dict(e.damping)}
                 for f, v in ch.items():
                     kind, d = f.split(".")
@@ -400,7 +414,7 @@ class ParametricSystem:
             out = np.full((points.shape[0], n), np.nan)      # NaN where the model refuses the point
             for k, h in enumerate(hits):
                 if h is not None:
-                    out[k] = h[3]
+                    out[k] = h.scales
         else:
             if self._scales is None:
                 self._scales = coordinate_scales(self.model)
@@ -409,8 +423,8 @@ class ParametricSystem:
             w = self.elements[ekey]
             if fname == "conicity" and f"{w.name}.yaw" in self.index:
                 if hits is not None and ekey in self.rebuilt:     # its radius and contact distance at each point
-                    r = np.array([np.nan if h is None else h[0][ekey].rolling_radius for h in hits])
-                    d = np.array([np.nan if h is None else h[0][ekey].half_contact_distance for h in hits])
+                    r = np.array([np.nan if h is None else h.elements[ekey].rolling_radius for h in hits])
+                    d = np.array([np.nan if h is None else h.elements[ekey].half_contact_distance for h in hits])
                 else:
                     r, d = w.rolling_radius, w.half_contact_distance
                 out[:, self.index[f"{w.name}.yaw"]] = wheelset_yaw_scale(r, d, sign * points[:, i])
@@ -463,12 +477,12 @@ def batch_formulation(mass, damping, creep, stiffness, valid=None, tol: float = 
         lm = np.linalg.cholesky(safe)
     sub = lambda x: np.where(valid[:, None, None], x, 0.0)  # noqa: E731
 
-    def scaled(x):
-        return np.linalg.solve(lm, np.linalg.solve(lm, x).transpose(0, 2, 1)).transpose(0, 2, 1)
+    def scaled(x, lower):      # L^-1 x L^-T, M = L L^T, as zero_structure
+        return np.linalg.solve(lower, np.linalg.solve(lower, x).transpose(0, 2, 1)).transpose(0, 2, 1)
 
     from .formulation import ZERO_DOUBT
 
-    kt = scaled(sub(stiffness))
+    kt = scaled(sub(stiffness), lm)
     u, sv, vh = np.linalg.svd(kt)
     smax = sv[:, 0]
     thresh = tol * smax
@@ -484,8 +498,7 @@ def batch_formulation(mass, damping, creep, stiffness, valid=None, tol: float = 
         u0 = vh[sel, k - d:, :].transpose(0, 2, 1)
         w0 = u[sel, :, k - d:]
         for v in (1.0, 100.0):
-            dt = np.linalg.solve(lm[sel], np.linalg.solve(lm[sel], damping[sel] + creep[sel] / v)
-                                 .transpose(0, 2, 1)).transpose(0, 2, 1)
+            dt = scaled(damping[sel] + creep[sel] / v, lm[sel])
             t = w0.transpose(0, 2, 1) @ dt @ u0
             scale = np.linalg.norm(dt, 2, axis=(1, 2))
             st = np.linalg.svd(t, compute_uv=False)
@@ -554,15 +567,15 @@ def critical_speeds(system: ParametricSystem, points, vmin: float, vmax: float, 
     suspect = _verify(a0[idx], a1[idx], cluster, res, vmin, vmax, verify) if verify else np.zeros(idx.size, bool)
     k = system.basis.shape[1]
     shaped = [t for t, st in enumerate(res.status) if st in ("ok", "unstable-at-low-end")]
-    if system.moving:       # each point's own null-space basis maps its eigenvectors to q
-        nbs = system.bases([per_point[idx[t]] for t in shaped])
-        shapes = np.einsum("pnk,pk->pn", nbs, res.vector[shaped, :k]) if shaped else np.zeros((0, 0))
-    else:
-        shapes = res.vector[shaped, :k] @ system.basis.T
-    labels = {} if not shaped else dict(zip(shaped, mode_labels(system.model, shapes,
-                                          system.coordinate_scales(
-                                              points[idx[shaped]],
-                                              None if per_point is None else [per_point[idx[t]] for t in shaped]))))
+    labels = {}
+    if shaped:
+        rebuilt = None if per_point is None else [per_point[idx[t]] for t in shaped]
+        if system.moving:       # each point's own null-space basis maps its eigenvectors to q
+            shapes = np.einsum("pnk,pk->pn", system.bases(rebuilt), res.vector[shaped, :k])
+        else:
+            shapes = res.vector[shaped, :k] @ system.basis.T
+        scales = system.coordinate_scales(points[idx[shaped]], rebuilt)
+        labels = dict(zip(shaped, mode_labels(system.model, shapes, scales)))
     for t, i in enumerate(idx):
         st = res.status[t]
         rec = {"critical_speed": None, "frequency_hz": None, "label": "", "status": st}
@@ -581,7 +594,7 @@ def critical_speeds(system: ParametricSystem, points, vmin: float, vmax: float, 
 
 def _verify(a0, a1, cluster, res, vmin, vmax, n, block: int = 4096) -> np.ndarray:
     """Points (of a batch result) where max Re p > 0 somewhere on n speeds below the result."""
-    from .critical_batch import _margins
+    from .critical import _margins
 
     suspect = np.zeros(len(res.status), dtype=bool)
     todo = [t for t, st in enumerate(res.status) if st in ("ok", "stable-in-range")]

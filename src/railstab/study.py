@@ -194,31 +194,28 @@ _SYSTEM_CACHE: dict = {}
 
 
 def _system(base, names):
-    """The study's :class:`~railstab.parametric.ParametricSystem`, or None when its names set
-    fields that are not coefficients of the matrices (then every point is rebuilt)."""
+    """(the study's :class:`~railstab.parametric.ParametricSystem`, None) or (None, why not)
+    when its names set something no element has (then every point is rebuilt)."""
     from .parametric import NotParametric, ParametricSystem
 
     key = (id(base), tuple(names))
     hit = _SYSTEM_CACHE.get(key)
     if hit is None or hit[0] is not base:
         try:
-            hit = (base, ParametricSystem(base, names))
-        except NotParametric:
-            hit = (base, None)
+            hit = (base, ParametricSystem(base, names), None)
+        except NotParametric as exc:
+            hit = (base, None, str(exc))
         _SYSTEM_CACHE.clear()
         _SYSTEM_CACHE[key] = hit
-    return hit[1]
+    return hit[1], hit[2]
 
 
 def _path_note(base, names, fast: bool) -> str:
-    from .parametric import NotParametric, ParametricSystem
-
     if not fast:
         return "model rebuilt at every point (fast=False)"
-    try:
-        ParametricSystem(base, names)
-    except NotParametric as exc:
-        return f"model rebuilt at every point: {exc}"
+    system, why = _system(base, names)
+    if system is None:
+        return f"model rebuilt at every point: {why}"
     return "parametric fast path (points the model might refuse are rebuilt)"
 
 
@@ -254,7 +251,7 @@ def evaluate_points(source, variant, overrides, names, points, vmin, vmax, tol=1
     points = np.asarray(points, dtype=float).reshape(len(points), len(names))
     quick: list = [None] * len(points)
     if fast and len(points):
-        system = _system(base, names)
+        system, _ = _system(base, names)
         if system is not None:
             from .parametric import critical_speeds
 
@@ -572,8 +569,6 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
         as ``critical_speed(..., verify=N)``): a guard against windows of instability too
         narrow for the dip test, at about N x 0.05 ms a point.
     """
-    from .model import load_model
-
     from .critical import check_range
 
     points = np.atleast_2d(np.asarray(points, dtype=float))
@@ -584,7 +579,7 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
     if not (isinstance(verify, int) and 0 <= verify <= 100_000):
         raise RequestError(f"--verify: expected 0 to 100000 speeds, got {verify!r}")
     vmin, vmax = check_range(float(vmin), float(vmax), tol)
-    base = load_model(source, variant=variant, overrides=list(overrides))   # validates the base model early
+    base = _base(source, variant, overrides)   # validates the base model early (shared with in-process work)
     specs = list(axes or []) + list(distributions or [])
     _check_names(base, names, [getattr(sp, "unit_text", None) for sp in specs] if len(specs) == len(names) else ())
     path = _path_note(base, names, fast)
@@ -604,8 +599,6 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
         raise RequestError(f"--workers: expected 1 or more, got {workers}")
     if len(set(names)) != len(names):
         raise RequestError(f"a parameter is varied twice: {', '.join(names)}")
-    if not 0 < tol < 0.1:
-        raise RequestError(f"--tol: expected a tolerance between 0 and 0.1, got {tol!r}")
     if output and not Path(output).parent.exists():
         raise RequestError(f"--output: the folder {str(Path(output).parent)!r} does not exist")
     if out_path is not None:

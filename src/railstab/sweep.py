@@ -27,9 +27,9 @@ import numpy as np
 from .assembly import assemble
 from .errors import RequestError
 from .formulation import deflate, formulate
-from .labels import coordinate_scales, mode_label
+from .labels import coordinate_scales, mode_labels
 from .model import Model, load_model
-from .modes import NEUTRAL_TOL, normalise_shape
+from .modes import NEUTRAL_TOL
 
 __all__ = ["Sweep", "sweep", "track"]
 
@@ -323,8 +323,7 @@ def sweep(model: Model | str, speeds, method: str = "nullspace", variant: str | 
     rank = np.lexsort((np.nan_to_num(-first.real, nan=np.inf), np.nan_to_num(np.abs(first.imag), nan=np.inf)))
     evs, shapes = evs[:, rank], shapes[:, :, rank]
     scales = coordinate_scales(model)
-    labels = []
-    for j in range(evs.shape[1]):
-        s = int(np.nanargmax(evs[:, j].real))
-        labels.append(mode_label(model, normalise_shape(shapes[s, :, j]), scales))
+    at = [int(np.nanargmax(evs[:, j].real)) for j in range(evs.shape[1])]   # where each mode is least stable
+    labels = mode_labels(model, np.array([shapes[s, :, j] for j, s in enumerate(at)]).reshape(len(at), -1),
+                         scales) if at else []
     return Sweep(model=model, method=method, speeds=v, eigenvalues=evs, labels=labels, shapes=shapes)
