@@ -25,8 +25,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 import railstab  # noqa: E402
 from naive import naive_eig  # noqa: E402
-from railstab.critical import CriticalSpeedSolver, critical_speed  # noqa: E402
-from railstab.sweep import sweep  # noqa: E402
+from railstab.analysis.critical.search import CriticalSpeedSolver, critical_speed  # noqa: E402
+from railstab.analysis.tracking import sweep  # noqa: E402
 
 CASES = [  # name, variant, range (m/s)
     ("paper-18-100", "SAJ", 5 / 3.6, 300 / 3.6), ("cooperrider", None, 10 / 3.6, 400 / 3.6)]

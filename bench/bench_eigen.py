@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 import railstab  # noqa: E402
 from naive import naive_eig  # noqa: E402
-from railstab.spectrum import least_stable_at, spectrum  # noqa: E402
+from railstab.analysis.spectrum import least_stable_at, spectrum  # noqa: E402
 
 
 def per_call(fn, repeat, inner=1):
@@ -70,7 +70,7 @@ def main():
     for name, f in forms.items():
         t = per_call(lambda f=f: spectrum(f, grid).stable, 2, inner=len(grid))
         rows.append((f"railstab {name}, 1000 speeds batched", f.states, t))
-    from railstab.modes import analyse
+    from railstab.analysis.modal import analyse
 
     for name, f in forms.items():
         t = per_call(lambda f=f: analyse(f, model, next(speeds)), 20)

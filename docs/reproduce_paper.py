@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from railstab.compare import compare, mac, stiff_limit
-from railstab.critical import critical_speed
-from railstab.output import format_eigenvalue
+from railstab.analysis.variants import compare, mac, stiff_limit
+from railstab.analysis.critical.search import critical_speed
+from railstab.report.tables import format_eigenvalue
 
 # ----------------------------------------------------------------------------- the paper's numbers
 # Table 2 as printed (1/s); a complex entry stands for the pair +-.

@@ -6,9 +6,9 @@ import pytest
 from scipy.optimize import brentq
 
 from railstab import assemble, formulate, load_model
-from railstab.critical import critical_speed
-from railstab.eigen import eig_lr, eigenvalue_derivatives
-from railstab.spectrum import spectrum
+from railstab.analysis.critical.search import critical_speed
+from railstab.linear.eigen import eig_lr, eigenvalue_derivatives
+from railstab.analysis.spectrum import spectrum
 
 from conftest import build
 
@@ -157,7 +157,7 @@ def test_bad_ranges_are_refused():
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from railstab.critical import CriticalSpeedSolver
+from railstab.analysis.critical.search import CriticalSpeedSolver
 
 _SOLVERS = {}
 
@@ -219,7 +219,7 @@ def test_every_reported_crossing_has_an_eigenvalue_on_the_axis():
 
 
 def test_a_range_starting_at_the_critical_speed():
-    from railstab.critical import CriticalSpeedSolver
+    from railstab.analysis.critical.search import CriticalSpeedSolver
 
     s = CriticalSpeedSolver("wheelset")
     vc = s.solve(1.0, 100.0, tol=1e-12).critical_speed
@@ -229,7 +229,7 @@ def test_a_range_starting_at_the_critical_speed():
 
 def test_a_failed_search_leaves_no_stale_state():
     from railstab import RequestError
-    from railstab.critical import CriticalSpeedSolver
+    from railstab.analysis.critical.search import CriticalSpeedSolver
 
     s = CriticalSpeedSolver("cooperrider")
     for _ in range(2):

@@ -8,8 +8,8 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from railstab import RailstabWarning, assemble, formulate, load_model, modes
-from railstab.formulation import independent_constraints, zero_multiplicity
-from railstab.modes import RESIDUAL_TOL
+from railstab.linear.formulation import independent_constraints, zero_multiplicity
+from railstab.analysis.modal import RESIDUAL_TOL
 
 from conftest import build, match_eigenvalues
 

@@ -90,7 +90,7 @@ def test_creep_forms_agree():
     # G a b C from Kalker's table, G ab C given, and f given must give the same forces when consistent
     base = load_model("wheelset").raw
     g, a, b, nu = 8e10, 6e-3, 5e-3, 0.3
-    from railstab.creep import kalker_coefficients
+    from railstab.mechanics.contact.creep import kalker_coefficients
 
     c11, c22 = kalker_coefficients(a / b, nu)
     forms = [{"G": g, "a": a, "b": b, "poisson": nu},

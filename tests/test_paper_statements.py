@@ -9,7 +9,7 @@ import scipy.linalg as sla
 from hypothesis import HealthCheck, assume, given, settings
 
 from railstab import RailstabWarning, modes
-from railstab.compare import compare, mac, stiff_limit
+from railstab.analysis.variants import compare, mac, stiff_limit
 
 from conftest import build
 from test_formulations import _try_build, random_models

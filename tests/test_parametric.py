@@ -8,11 +8,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from railstab import load_model
-from railstab.assembly import assemble
-from railstab.critical import CriticalSpeedSolver
-from railstab.critical_batch import batch_critical_speeds
-from railstab.formulation import deflate, formulate
-from railstab.parametric import NotParametric, ParametricSystem, batch_formulation, critical_speeds
+from railstab.mechanics.assembly import assemble
+from railstab.analysis.critical.search import CriticalSpeedSolver
+from railstab.analysis.critical.batch import batch_critical_speeds
+from railstab.linear.formulation import deflate, formulate
+from railstab.study.parametric import NotParametric, ParametricSystem, batch_formulation, critical_speeds
 from railstab.study import evaluate_points, run_study
 
 from conftest import build, match_eigenvalues
@@ -296,7 +296,7 @@ def test_a_system_without_physical_eigenvalues():
 @given(st.integers(0, 2 ** 31), st.sampled_from(["paper-18-100", "cooperrider", "rigid-bogie"]),
        st.floats(0.0, 1.0))
 def test_labels_of_many_shapes_equal_the_one_shape_labels(seed, name, sparsity):
-    from railstab.labels import coordinate_scales, mode_label, mode_labels
+    from railstab.analysis.labels import coordinate_scales, mode_label, mode_labels
 
     m = load_model(name)
     rng = np.random.default_rng(seed)
@@ -316,7 +316,7 @@ def _label_by_loops(model, shape, scales):
     """The label rule written out independently with plain loops over bodies and dofs."""
     import math
 
-    from railstab.labels import MAX_GROUPS, SHARE, TIE
+    from railstab.analysis.labels import MAX_GROUPS, SHARE, TIE
 
     words = {True: {"x": "longitudinal", "y": "sway", "spin": "spin", "yaw": "hunting"},
              False: {"x": "longitudinal", "y": "sway", "yaw": "yaw"}}
@@ -429,7 +429,7 @@ def test_a_chunk_stable_throughout_with_rebuilt_elements_stays_on_the_fast_path(
 
 
 def test_model_at_and_scales_of_rebuilt_elements():
-    from railstab.labels import coordinate_scales
+    from railstab.analysis.labels import coordinate_scales
 
     s = ParametricSystem(load_model("cooperrider"), ["r0", "conicity"])
     m = s.model_at([0.45, 0.3])
@@ -444,8 +444,8 @@ def test_model_at_and_scales_of_rebuilt_elements():
 def test_verify_finds_a_window_the_scan_missed(monkeypatch):
     # without the dip test the scan of cooperrider over 40-90 m/s misses the window of instability
     # from 63.1 m/s (stable at both ends and at the scan point between); --verify finds it
-    import railstab.critical as critical
-    import railstab.critical_batch as batch
+    import railstab.analysis.critical.search as critical
+    import railstab.analysis.critical.batch as batch
 
     monkeypatch.setattr(batch, "MAX_SPLITS", 0)
     monkeypatch.setattr(critical, "MAX_SPLITS", 0)

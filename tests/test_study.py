@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from railstab import load_model
-from railstab.critical import critical_speed
-from railstab.sensitivity import sensitivity
+from railstab.analysis.critical.search import critical_speed
+from railstab.analysis.sensitivities import sensitivity
 from railstab.study import (grid_points, parse_sample, parse_vary, run_study, sample_points,
                             sobol_analysis)
 

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from railstab.critical import critical_speed
-from railstab.sweep import sweep
+from railstab.analysis.critical.search import critical_speed
+from railstab.analysis.tracking import sweep
 
 from conftest import build
 
@@ -137,7 +137,7 @@ def test_cli_sweep_csv_and_plot(cli, tmp_path):
 
 
 def test_progress_bar_draws_on_a_terminal():
-    from railstab.progress import ProgressBar
+    from railstab.report.progress import ProgressBar
 
     buf = io.StringIO()
     bar = ProgressBar("sweep", stream=buf, enabled=True)

@@ -5,7 +5,7 @@ import math
 import pytest
 from scipy.special import ellipe, ellipk
 
-from railstab.creep import hertz_contact, kalker_coefficients, shear_modulus
+from railstab.mechanics.contact.creep import hertz_contact, kalker_coefficients, shear_modulus
 from railstab.errors import ModelError
 from railstab.units import to_si
 

@@ -7,15 +7,15 @@ Pipeline: model file -> :func:`load_model` (validated :class:`Model`) ->
 :func:`critical_speed` and :func:`sweep` (tracked modes over speed).
 """
 
-from .assembly import SystemMatrices, assemble, point_jacobian
-from .creep import hertz_contact, kalker_coefficients
+from .mechanics.assembly import SystemMatrices, assemble, point_jacobian
+from .mechanics.contact.creep import hertz_contact, kalker_coefficients
 from .errors import ModelError, RailstabError, RailstabWarning, RequestError
-from .formulation import Formulation, formulate
+from .linear.formulation import Formulation, formulate
 from .model import Model, bundled_models, load_model, model_from_dict
-from .critical import CriticalSpeed, CriticalSpeedSolver, critical_speed
-from .modes import ModalAnalysis, Mode, modes
-from .spectrum import Spectrum, spectrum
-from .sweep import Sweep, sweep
+from .analysis.critical.search import CriticalSpeed, CriticalSpeedSolver, critical_speed
+from .analysis.modal import ModalAnalysis, Mode, modes
+from .analysis.spectrum import Spectrum, spectrum
+from .analysis.tracking import Sweep, sweep
 
 __version__ = "0.1.0"
 

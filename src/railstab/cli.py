@@ -233,8 +233,8 @@ def _agg():
 
 
 def _cmd_critical(args) -> int:
-    from .critical import critical_speed
-    from .output import critical_table, to_json
+    from .analysis.critical.search import critical_speed
+    from .report.tables import critical_table, to_json
 
     _check_plot_path(args.plot)
     lo, hi = _range(args.speed_range)
@@ -254,9 +254,9 @@ def _cmd_critical(args) -> int:
 def _cmd_sweep(args) -> int:
     import numpy as np
 
-    from .output import sweep_table, to_json
-    from .progress import ProgressBar
-    from .sweep import sweep
+    from .report.tables import sweep_table, to_json
+    from .report.progress import ProgressBar
+    from .analysis.tracking import sweep
 
     _check_plot_path(args.plot)
     lo, hi = _range(args.speed_range)
@@ -281,9 +281,9 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from .compare import compare
+    from .analysis.variants import compare
     from .model import parse_override
-    from .output import compare_table, to_json
+    from .report.tables import compare_table, to_json
 
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     shapes = None
@@ -302,8 +302,8 @@ def _cmd_compare(args) -> int:
 def _cmd_limit(args) -> int:
     import numpy as np
 
-    from .compare import stiff_limit
-    from .output import limit_table, to_json
+    from .analysis.variants import stiff_limit
+    from .report.tables import limit_table, to_json
     from .units import to_si
 
     _check_plot_path(args.plot)
@@ -333,9 +333,9 @@ def _cmd_limit(args) -> int:
 def _cmd_study(args) -> int:
 
     from .model import parse_override
-    from .output import study_table, to_json
-    from .progress import ProgressBar
-    from .study import grid_points, parse_sample, parse_vary, run_study, sample_points, sobol_analysis
+    from .report.tables import study_table, to_json
+    from .report.progress import ProgressBar
+    from .study.study import grid_points, parse_sample, parse_vary, run_study, sample_points, sobol_analysis
 
     _check_plot_path(args.plot)
     lo, hi = _range(args.speed_range)
@@ -378,8 +378,8 @@ def _cmd_study(args) -> int:
 
 
 def _cmd_sensitivity(args) -> int:
-    from .output import sensitivity_table, to_json
-    from .sensitivity import sensitivity
+    from .report.tables import sensitivity_table, to_json
+    from .analysis.sensitivities import sensitivity
 
     _check_plot_path(args.plot)
     lo, hi = _range(args.speed_range)
@@ -413,8 +413,8 @@ def _indices(text: str, result) -> list[int]:
 
 
 def _cmd_modes(args) -> int:
-    from .modes import modes
-    from .output import modes_csv, modes_table, shapes_table, to_json
+    from .analysis.modal import modes
+    from .report.tables import modes_csv, modes_table, shapes_table, to_json
 
     _check_plot_path(args.plot)
     model = _load(args)
@@ -441,9 +441,9 @@ def _plot(result, path: str) -> None:
 
 
 def _cmd_check(args) -> int:
-    from .assembly import assemble
-    from .formulation import formulate
-    from .output import check_csv, check_report, check_table, to_json
+    from .mechanics.assembly import assemble
+    from .linear.formulation import formulate
+    from .report.tables import check_csv, check_report, check_table, to_json
 
     speed = _speed(args.speed)
     model = _load(args)
@@ -475,7 +475,7 @@ def _cmd_check(args) -> int:
 
 def _cmd_models(args) -> int:
     from .model import bundled_models
-    from .output import models_table, to_json
+    from .report.tables import models_table, to_json
 
     info = bundled_models()
     print(to_json(info) if args.format == "json" else models_table(info))
@@ -483,7 +483,7 @@ def _cmd_models(args) -> int:
 
 
 def _cmd_none(parser) -> int:
-    from .modes import modes
+    from .analysis.modal import modes
 
     parser.print_help()
     print()

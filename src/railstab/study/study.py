@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ModelError, RailstabError, RequestError
+from ..errors import ModelError, RailstabError, RequestError
 
 __all__ = ["Axis", "Distribution", "Study", "StudyColumns", "grid_points", "sample_points", "saltelli_points", "sobol_from_outputs",
            "sobol_analysis", "run_study", "parse_vary", "parse_sample", "evaluate_points", "RESULT_COLUMNS"]
@@ -76,7 +76,7 @@ class Distribution:
 
 
 def _number(text: str, where: str) -> float:
-    from .units import parse_quantity
+    from ..units import parse_quantity
 
     t = text.strip()
     try:
@@ -177,7 +177,7 @@ _BASE_CACHE: dict = {}
 
 
 def _base(source, variant, overrides):
-    from .model import load_model
+    from ..model import load_model
 
     path = Path(str(source))
     stamp = path.stat().st_mtime_ns if path.exists() else None   # an edited file is read again
@@ -245,7 +245,7 @@ def evaluate_points(source, variant, overrides, names, points, vmin, vmax, tol=1
     """
     import warnings
 
-    from .critical import CriticalSpeedSolver
+    from ..analysis.critical.search import CriticalSpeedSolver
 
     base = _base(source, variant, overrides)
     points = np.asarray(points, dtype=float).reshape(len(points), len(names))
@@ -569,7 +569,7 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float, vmax: f
         as ``critical_speed(..., verify=N)``): a guard against windows of instability too
         narrow for the dip test, at about N x 0.05 ms a point.
     """
-    from .critical import check_range
+    from ..analysis.critical.search import check_range
 
     points = np.atleast_2d(np.asarray(points, dtype=float))
     if points.shape[1] != len(names):
@@ -728,10 +728,10 @@ def _check_names(base, names, unit_texts=()) -> None:
     a bad name is the request's); a value given with units must have the parameter's dimension."""
     import copy
 
-    from .model import _apply_override
+    from ..model.files import apply_override
 
     for n in names:
-        _apply_override(copy.deepcopy(base.raw), n, 0.0, "--vary/--sample")
+        apply_override(copy.deepcopy(base.raw), n, 0.0, "--vary/--sample")
     for n, text in zip(names, unit_texts):
         if text:
             try:

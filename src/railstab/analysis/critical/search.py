@@ -36,13 +36,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .assembly import assemble
-from .eigen import eig_lr, pick_eigenvectors
-from .errors import RequestError
-from .formulation import Formulation, deflate, formulate
-from .labels import coordinate_scales, mode_label
-from .model import Model, load_model
-from .modes import NEUTRAL_TOL, normalise_shape
+from ...mechanics.assembly import assemble
+from ...linear.eigen import eig_lr, pick_eigenvectors
+from ...errors import RequestError
+from ...linear.formulation import Formulation, deflate, formulate
+from ..labels import coordinate_scales, mode_label
+from ...model import Model, load_model
+from ..modal import NEUTRAL_TOL, normalise_shape
 
 __all__ = ["Crossing", "CriticalSpeed", "CriticalSpeedSolver", "critical_speed", "SCAN_RATIO", "MAX_SPLITS"]
 
@@ -181,7 +181,7 @@ class CriticalSpeed:
         Costs a sweep of ``steps`` eigenvalue computations (not counted in
         :attr:`evaluations`).
         """
-        from .sweep import sweep
+        from ..tracking import sweep
 
         s = sweep(self.model, np.linspace(*self.speed_range, steps), method=self.method)
         ax = s.plot_real(ax=ax)
@@ -398,7 +398,7 @@ def _locate(ev: _Evaluator, a: _Sample, ia: int, b: _Sample, ib: int, tol: float
 def _check_magnitude(s: _Sample) -> None:
     """Refuse eigenvalues beyond MAX_EIGENVALUE (largest at the low end of the range, where the
     creep damping F1/V is largest): their rounding errors would swamp the real parts that decide."""
-    from .modes import MAX_EIGENVALUE
+    from ..modal import MAX_EIGENVALUE
 
     top = float(np.abs(s.eigenvalues).max(initial=0.0))
     if top > MAX_EIGENVALUE:
@@ -514,8 +514,8 @@ def _locate_max(ev: _Evaluator, a: _Sample, b: _Sample, tol: float, cache: dict 
 
 def _speed_arg(v, name):
     if isinstance(v, str):
-        from .errors import ModelError
-        from .units import to_si
+        from ...errors import ModelError
+        from ...units import to_si
 
         try:
             return to_si(v, "speed")
@@ -613,7 +613,7 @@ def check_range(vmin, vmax, tol) -> tuple[float, float]:
         raise RequestError(f"the speed range is empty: {vmin:g} m/s is not below {vmax:g} m/s")
     if not (0 < tol < 0.1):
         raise RequestError(f"the tolerance must be between 0 and 0.1, got {tol!r}")
-    from .formulation import MAX_SPEED, MIN_SPEED
+    from ...linear.formulation import MAX_SPEED, MIN_SPEED
 
     if vmin < MIN_SPEED or vmax > MAX_SPEED:
         raise RequestError(f"the speed range must lie within {MIN_SPEED:g} to {MAX_SPEED:g} m/s, "
@@ -726,7 +726,7 @@ def _solve(model: Model, form: Formulation, method: str, vmin, vmax, tol, all_cr
     if verify and not unstable_low:
         # an eigenvalue-only check on a dense grid below the result (one batched LAPACK call): a
         # window of instability too narrow or too shallow for the Hermite dip test is found here
-        from .spectrum import physical_mask
+        from ..spectrum import physical_mask
 
         for _ in range(8):
             first = next((c for c in crossings if c.direction == "destabilising"), None)

@@ -9,9 +9,9 @@ import math
 
 import numpy as np
 
-from .formulation import Formulation
-from .model import Model
-from .modes import NEUTRAL_TOL, ModalAnalysis, Mode
+from ..linear.formulation import Formulation
+from ..model import Model
+from ..analysis.modal import NEUTRAL_TOL, ModalAnalysis, Mode
 
 __all__ = [
     "format_eigenvalue",
@@ -395,7 +395,7 @@ def _shape_side_by_side(cmp, j: int) -> str:
     names = list(cmp.results)
     ref = cmp.results[names[0]]
     if not 1 <= j <= len(ref.modes):
-        from .errors import RequestError
+        from ..errors import RequestError
 
         raise RequestError(f"--shapes: {names[0]} has no mode {j}")
     cols = [(names[0], ref.modes[j - 1])]

@@ -32,8 +32,8 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.linalg import lapack
 
-from .assembly import SystemMatrices
-from .errors import RailstabWarning, RequestError
+from ..mechanics.assembly import SystemMatrices
+from ..errors import RailstabWarning, RequestError
 
 __all__ = [
     "Formulation",

@@ -39,11 +39,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .assembly import assemble
-from .errors import RailstabWarning, RequestError
-from .formulation import Formulation, formulate
+from ..mechanics.assembly import assemble
+from ..errors import RailstabWarning, RequestError
+from ..linear.formulation import Formulation, formulate
 from .labels import coordinate_scales, dominant_coordinates, mode_labels
-from .model import Model, load_model
+from ..model import Model, load_model
 
 __all__ = [
     "Mode",
@@ -399,7 +399,7 @@ def analyse(formulation: Formulation, model: Model, speed: float) -> ModalAnalys
 def resolve_speed(speed, model: Model) -> float:
     """A speed argument as m/s: a number (m/s), a string with units ("100 km/h"), or None for
     the model's own speed (any speed, 1 m/s, for a model without wheelsets, where it does not enter)."""
-    from .units import to_si
+    from ..units import to_si
 
     if speed is None:
         speed = model.speed
@@ -409,7 +409,7 @@ def resolve_speed(speed, model: Model) -> float:
         raise RequestError(f"{model.source}: model.speed: no speed: give one (--speed) or set model.speed "
                            "in the file")
     if isinstance(speed, str):
-        from .errors import ModelError
+        from ..errors import ModelError
 
         try:
             speed = to_si(speed, "speed")

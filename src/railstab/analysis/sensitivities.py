@@ -18,12 +18,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .assembly import assemble
-from .critical import critical_speed
-from .eigen import eig_lr
-from .errors import RailstabError, RequestError
-from .formulation import formulate
-from .model import Model, load_model
+from ..mechanics.assembly import assemble
+from .critical.search import critical_speed
+from ..linear.eigen import eig_lr
+from ..errors import RailstabError, RequestError
+from ..linear.formulation import formulate
+from ..model import Model, load_model
 
 __all__ = ["Sensitivity", "sensitivity", "numeric_parameters", "STEP"]
 
@@ -33,7 +33,7 @@ STEP = 1e-5
 
 def numeric_parameters(model: Model) -> dict[str, float]:
     """The model's named parameters that hold a number (SI) or a quantity with units."""
-    from .units import parse_quantity
+    from ..units import parse_quantity
 
     out = {}
     for name, raw in model.parameters.items():

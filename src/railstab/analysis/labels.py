@@ -17,7 +17,8 @@ import math
 
 import numpy as np
 
-from .model import GROUND, Model
+from ..mechanics.kinematics import GROUND
+from ..model import Model
 
 __all__ = ["coordinate_scales", "wheelset_yaw_scale", "label_groups", "mode_label", "mode_labels", "dominant_coordinates", "SHARE",
            "MAX_GROUPS"]

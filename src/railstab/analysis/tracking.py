@@ -24,12 +24,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .assembly import assemble
-from .errors import RequestError
-from .formulation import deflate, formulate
+from ..mechanics.assembly import assemble
+from ..errors import RequestError
+from ..linear.formulation import deflate, formulate
 from .labels import coordinate_scales, mode_labels
-from .model import Model, load_model
-from .modes import NEUTRAL_TOL
+from ..model import Model, load_model
+from .modal import NEUTRAL_TOL
 
 __all__ = ["Sweep", "sweep", "track"]
 

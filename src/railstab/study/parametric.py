@@ -37,9 +37,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .assembly import MATRICES, _values, assembly_terms, element_key
-from .formulation import ZERO_RANK_TOL, _constraints, _null_basis
-from .model import Connection, Model, _apply_override, _copy_tree
+from ..mechanics.assembly import MATRICES, _values, assembly_terms, element_key
+from ..linear.formulation import ZERO_RANK_TOL, _constraints, _null_basis
+from ..mechanics.elements import Connection
+from ..model import Model
+from ..model.files import apply_override, copy_tree
 
 __all__ = ["ParametricSystem", "NotParametric", "SUPPORTED_FIELDS", "batch_formulation", "critical_speeds"]
 
@@ -83,7 +85,7 @@ class NotParametric(Exception):
 def _fields_of(model: Model, name: str) -> list[tuple[str, float]]:
     """The field keys a study name sets, each with the sign the value enters with."""
     try:
-        keys = _apply_override(_copy_tree(model.raw), name, 0.0, "study")
+        keys = apply_override(copy_tree(model.raw), name, 0.0, "study")
     except Exception as exc:  # noqa: BLE001 - the one-point path reports it
         raise NotParametric(f"{name}: {exc}") from None
     out: list[tuple[str, float]] = []
@@ -216,32 +218,32 @@ class ParametricSystem:
         ModelError
             When the model refuses the point's values (the study rebuilds it whole to report it).
         """
-        from .model import _Resolver, _body, _connection, _wheelset
+        from ..model.schema import Resolver, validate_body, validate_connection, validate_wheelset
 
         mini: dict = {"parameters": dict(self.model.data.get("parameters", {}))}
         for top, e in self._entries.values():
-            mini.setdefault(top, []).append(_copy_tree(e))
+            mini.setdefault(top, []).append(copy_tree(e))
         for name, value, touches in zip(self.names, point, self._touches):
             if touches:   # the others reach no rebuilt element
-                _apply_override(mini, name, float(value), "study")
-        res = _Resolver(mini["parameters"], self.model.source)
+                apply_override(mini, name, float(value), "study")
+        res = Resolver(mini["parameters"], self.model.source)
         bodies = {b.name: b for b in self.model.bodies}
         out = {}
         for top in ("bodies", "wheelsets", "connections"):
             for e in mini.get(top, []):
                 where = f"{top}[{e.get('name')}]"
                 if top == "bodies":
-                    out[where] = _body(e, res, self.model.source, where)
+                    out[where] = validate_body(e, res, self.model.source, where)
                 elif top == "wheelsets":
-                    out[where] = _wheelset(e, res, self.model.source, where)
+                    out[where] = validate_wheelset(e, res, self.model.source, where)
                 else:
-                    out[where] = _connection(e, res, bodies, self.model.source, where)
+                    out[where] = validate_connection(e, res, bodies, self.model.source, where)
         return out
 
     def _rebuilt_at(self, point) -> _Rebuild | None:
         """The rebuilt elements at one point, remembered by the values of the structural names
         (grids repeat them); None where the model refuses the point."""
-        from .errors import ModelError
+        from ..errors import ModelError
 
         key = tuple(float(v) for v, t in zip(point, self._touches) if t)
         if key in self._cache:
@@ -256,8 +258,8 @@ class ParametricSystem:
         return hit
 
     def _hit(self, point, elems) -> _Rebuild | None:
-        from .assembly import body_terms, connection_terms, wheelset_terms
-        from .labels import coordinate_scales
+        from ..mechanics.assembly import body_terms, connection_terms, wheelset_terms
+        from ..analysis.labels import coordinate_scales
 
         n = len(self.index)
         element_terms, rows_of = {}, {}
@@ -404,7 +406,7 @@ class ParametricSystem:
     def coordinate_scales(self, points, rebuilt=None) -> np.ndarray:
         """The lengths of :func:`railstab.labels.coordinate_scales` at every point, (P, n);
         ``rebuilt``: the per-point entries of the rebuilt elements, when known."""
-        from .labels import coordinate_scales, wheelset_yaw_scale
+        from ..analysis.labels import coordinate_scales, wheelset_yaw_scale
 
         points = np.atleast_2d(np.asarray(points, dtype=float))
         hits = None
@@ -480,7 +482,7 @@ def batch_formulation(mass, damping, creep, stiffness, valid=None, tol: float = 
     def scaled(x, lower):      # L^-1 x L^-T, M = L L^T, as zero_structure
         return np.linalg.solve(lower, np.linalg.solve(lower, x).transpose(0, 2, 1)).transpose(0, 2, 1)
 
-    from .formulation import ZERO_DOUBT
+    from ..linear.formulation import ZERO_DOUBT
 
     kt = scaled(sub(stiffness), lm)
     u, sv, vh = np.linalg.svd(kt)
@@ -549,9 +551,9 @@ def critical_speeds(system: ParametricSystem, points, vmin: float, vmax: float, 
     """
     import math
 
-    from .critical import check_range
-    from .critical_batch import batch_critical_speeds
-    from .labels import mode_labels
+    from ..analysis.critical.search import check_range
+    from ..analysis.critical.batch import batch_critical_speeds
+    from ..analysis.labels import mode_labels
 
     vmin, vmax = check_range(vmin, vmax, tol)
     points = np.atleast_2d(np.asarray(points, dtype=float))
@@ -594,7 +596,7 @@ def critical_speeds(system: ParametricSystem, points, vmin: float, vmax: float, 
 
 def _verify(a0, a1, cluster, res, vmin, vmax, n, block: int = 4096) -> np.ndarray:
     """Points (of a batch result) where max Re p > 0 somewhere on n speeds below the result."""
-    from .critical import _margins
+    from ..analysis.critical.search import _margins
 
     suspect = np.zeros(len(res.status), dtype=bool)
     todo = [t for t, st in enumerate(res.status) if st in ("ok", "stable-in-range")]

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .formulation import Formulation
-from .modes import NEUTRAL_TOL
+from ..linear.formulation import Formulation
+from .modal import NEUTRAL_TOL
 
 __all__ = ["Spectrum", "spectrum", "physical_mask", "least_stable_at"]
 

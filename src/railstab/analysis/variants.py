@@ -26,9 +26,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import RequestError
-from .model import Model, load_model
-from .modes import ModalAnalysis, modes, resolve_speed
+from ..errors import RequestError
+from ..model import Model, load_model
+from .modal import ModalAnalysis, modes, resolve_speed
 
 __all__ = ["Comparison", "compare", "StiffLimit", "stiff_limit", "mac", "pair_modes", "MIN_MAC"]
 

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .critical import DIP_MARGIN, MAX_ITER, MAX_SPLITS, MIN_SPLIT, _margins, _scan_speeds, hermite_bracket_root
-from .modes import MAX_EIGENVALUE, NEUTRAL_TOL
+from .search import DIP_MARGIN, MAX_ITER, MAX_SPLITS, MIN_SPLIT, _margins, _scan_speeds, hermite_bracket_root
+from ..modal import MAX_EIGENVALUE, NEUTRAL_TOL
 
 __all__ = ["BatchCriticalSpeeds", "batch_critical_speeds"]
 

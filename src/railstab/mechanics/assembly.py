@@ -25,8 +25,9 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .errors import ModelError
-from .model import GROUND, Connection, Model
+from ..errors import ModelError
+from .elements import Connection, Vehicle
+from .kinematics import GROUND
 
 __all__ = ["SystemMatrices", "Term", "assemble", "assembly_terms", "body_terms", "connection_terms",
            "wheelset_terms", "element_key", "point_jacobian", "MATRICES"]
@@ -105,7 +106,7 @@ class Term:
     pattern: np.ndarray = field(repr=False)
 
 
-def point_jacobian(model: Model, body: str, point: tuple[float, float],
+def point_jacobian(model: Vehicle, body: str, point: tuple[float, float],
                    index: dict[str, int] | None = None) -> np.ndarray:
     """The 3 x n matrix mapping q to the (x, y, yaw) displacement of a body point.
 
@@ -178,7 +179,7 @@ def body_terms(body, index: dict[str, int]) -> list[Term]:
     return [Term("mass", key, (attr,), _get(attr), pattern) for attr, pattern in by_attr.items()]
 
 
-def connection_terms(model: Model, c: Connection, index: dict[str, int]
+def connection_terms(model: Vehicle, c: Connection, index: dict[str, int]
                      ) -> tuple[list[Term], list[np.ndarray], list[str]]:
     """The stiffness and damping terms of a connection, and its rigid rows of L."""
     key = element_key(c)
@@ -244,7 +245,7 @@ def wheelset_terms(w, index: dict[str, int]) -> list[Term]:
     return terms
 
 
-def assembly_terms(model: Model) -> tuple[list[Term], np.ndarray, list[str]]:
+def assembly_terms(model: Vehicle) -> tuple[list[Term], np.ndarray, list[str]]:
     """The matrices of a model as sums of terms, and its constraint rows.
 
     Every entry of M, B, C, F1 and K is a sum of ``coefficient(fields) * pattern`` over
@@ -290,7 +291,7 @@ def assembly_terms(model: Model) -> tuple[list[Term], np.ndarray, list[str]]:
 MATRICES = ("mass", "damping", "stiffness", "creep_damping", "creep_stiffness")
 
 
-def assemble(model: Model) -> SystemMatrices:
+def assemble(model: Vehicle) -> SystemMatrices:
     """Assemble M, B, C, F1, K and L of a validated model (the sum of :func:`assembly_terms`).
 
     Parameters

@@ -1,0 +1,1 @@
+"""The vehicle as mechanics: elements, kinematics, wheel-rail contact and creep, assembly."""

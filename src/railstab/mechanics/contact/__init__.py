@@ -1,0 +1,1 @@
+"""Wheel-rail contact: Kalker's creep coefficients, Hertz's ellipse."""

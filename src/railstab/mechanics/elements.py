@@ -1,0 +1,162 @@
+"""The elements of a vehicle as validated data: bodies, wheelsets, connections, constraints.
+
+These are what a model file describes, in SI units, with no knowledge of TOML
+(:mod:`railstab.model` builds them) and no knowledge of the matrices
+(:mod:`railstab.mechanics.assembly` and the element laws turn them into forces and
+their linearization).  Which coordinates a body may have, and how its points move,
+is :mod:`railstab.mechanics.kinematics`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+from .kinematics import GROUND, INERTIA_FIELDS
+
+__all__ = ["Body", "Wheelset", "Connection", "Constraint", "Vehicle", "GROUND"]
+
+
+@dataclass(frozen=True)
+class Body:
+    """A rigid body moving in the horizontal plane.
+
+    Attributes
+    ----------
+    name : str
+    label : str
+        Plain words used in mode labels ("side frame", "bolster").
+    mass : float
+        kg (used by x and y).
+    yaw_inertia : float
+        Moment of inertia about the vertical axis, kg m^2.
+    dofs : tuple of str
+        The body's degrees of freedom, in coordinate order.
+    dof_labels : dict
+        Labels of single degrees of freedom that differ from ``label``.
+    """
+
+    name: str
+    label: str
+    mass: float
+    yaw_inertia: float
+    dofs: tuple[str, ...]
+    dof_labels: Mapping[str, str] = field(default_factory=dict)
+
+    @property
+    def is_wheelset(self) -> bool:
+        return False
+
+    def label_of(self, dof: str) -> str:
+        """The label used for ``dof`` in mode labels."""
+        return self.dof_labels.get(dof, self.label)
+
+    def inertia(self, dof: str) -> float:
+        """The diagonal entry of M for ``dof`` (kg or kg m^2)."""
+        return getattr(self, INERTIA_FIELDS[dof])
+
+
+@dataclass(frozen=True)
+class Wheelset(Body):
+    """A wheelset rolling on straight track with linear (Kalker) creep forces.
+
+    Attributes
+    ----------
+    spin_inertia : float
+        Moment of inertia about the axle, kg m^2.
+    rolling_radius : float
+        Nominal rolling radius r, m.
+    half_contact_distance : float
+        Lateral distance s of each contact point from the track centre line, m.
+    conicity : float
+        Effective conicity lambda (rolling-radius difference 2 lambda y).
+    f11, f22 : float
+        Longitudinal and lateral creep coefficients of one wheel, N.
+    gravitational_lateral, gravitational_yaw : float
+        Gravitational stiffness added to K (N/m and N m/rad); the sign is the
+        user's: positive restores.
+    creep_origin : str
+        How f11, f22 were obtained, for reports.
+    """
+
+    spin_inertia: float = 0.0
+    rolling_radius: float = 0.0
+    half_contact_distance: float = 0.0
+    conicity: float = 0.0
+    f11: float = 0.0
+    f22: float = 0.0
+    gravitational_lateral: float = 0.0
+    gravitational_yaw: float = 0.0
+    creep_origin: str = ""
+
+    @property
+    def is_wheelset(self) -> bool:
+        return True
+
+
+@dataclass(frozen=True)
+class Connection:
+    """A linear spring-damper, or rigid joint, between points of two bodies.
+
+    The relative displacement is that of the point on the first body minus that
+    of the point on the second: r = D q, with D of shape (3, n) for (x, y, yaw).
+
+    Attributes
+    ----------
+    name : str
+    between : (str, str)
+        Body names; ``"ground"`` is fixed.
+    at : ((float, float), (float, float))
+        Attachment points [x, y] in each body's frame, m.
+    stiffness, damping : dict
+        Per direction: N/m (x, y) or N m/rad (yaw); N s/m or N m s/rad.
+    rigid : tuple of str
+        Directions that are constraint rows of L instead of springs.
+    """
+
+    name: str
+    between: tuple[str, str]
+    at: tuple[tuple[float, float], tuple[float, float]]
+    stiffness: Mapping[str, float]
+    damping: Mapping[str, float]
+    rigid: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """A generic linear constraint ``sum(coefficient * coordinate) = 0``."""
+
+    name: str
+    terms: Mapping[str, float]
+
+
+@dataclass
+class Vehicle:
+    """Bodies (then wheelsets), connections and constraints: what the mechanics needs of a model.
+
+    Attributes
+    ----------
+    bodies : list of Body
+        Bodies then wheelsets, in file order (this is the coordinate order).
+    connections : list of Connection
+    constraints : list of Constraint
+    """
+
+    bodies: list[Body]
+    connections: list[Connection]
+    constraints: list[Constraint]
+
+    @property
+    def wheelsets(self) -> list[Wheelset]:
+        return [b for b in self.bodies if b.is_wheelset]
+
+    @property
+    def coordinates(self) -> list[str]:
+        """Coordinate names ``BODY.DOF`` in the order of q."""
+        return [f"{b.name}.{d}" for b in self.bodies for d in b.dofs]
+
+    def body(self, name: str) -> Body:
+        for b in self.bodies:
+            if b.name == name:
+                return b
+        raise KeyError(name)

@@ -1,0 +1,75 @@
+"""Kinematics of the bodies: which coordinates a body has and how its points move.
+
+This module is the only place that knows the planar convention of railstab
+(``docs/conventions.md``): every body moves in the horizontal plane with the
+coordinates ``x`` (forward), ``y`` (to the left) and ``yaw`` (counter-clockwise seen
+from above); a wheelset has also ``spin``, the small angle phi such that -phi' is the
+deviation of its spin rate from V / r.  A point [a, b] of a body (in the body's frame)
+is displaced, for a finite yaw angle psi, by
+
+    (x + a cos psi - b sin psi - a,  y + a sin psi + b cos psi - b,  psi)
+
+and, linearized (small rotations), by (x - b psi, y + a psi, psi): the lever arms of
+:func:`point_jacobian`.  Three-dimensional bodies will add their coordinates here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["GROUND", "BODY_DOFS", "WHEELSET_DOFS", "DIRECTIONS", "INERTIA_FIELDS", "point_jacobian",
+           "point_displacement", "involves", "direction_dimension"]
+
+#: The fixed body.
+GROUND = "ground"
+#: Coordinates a body may have, in coordinate order.
+BODY_DOFS = ("x", "y", "yaw")
+#: Coordinates a wheelset may have, in coordinate order (the paper's Table 1).
+WHEELSET_DOFS = ("x", "y", "spin", "yaw")
+#: Directions of a connection's relative displacement (at its points) and rotation.
+DIRECTIONS = ("x", "y", "yaw")
+#: The field of a body that is the diagonal entry of M for each coordinate.
+INERTIA_FIELDS = {"x": "mass", "y": "mass", "yaw": "yaw_inertia", "spin": "spin_inertia"}
+
+
+def point_jacobian(dofs, point) -> np.ndarray:
+    """The linearized displacement of a body point: a 3 x len(dofs) matrix mapping the body's
+    coordinates (in the order of ``dofs``) to the (x, y, yaw) displacement of ``point`` = [a, b].
+
+    A point [a, b] moves by (x - b psi, y + a psi, psi) for a small yaw psi; spin moves no
+    point of the plane.
+    """
+    a, b = point
+    out = np.zeros((3, len(dofs)))
+    for k, dof in enumerate(dofs):
+        if dof == "x":
+            out[0, k] = 1.0
+        elif dof == "y":
+            out[1, k] = 1.0
+        elif dof == "yaw":
+            out[0, k], out[1, k], out[2, k] = -b, a, 1.0
+    return out
+
+
+def point_displacement(dofs, point, values) -> np.ndarray:
+    """The exact (finite-rotation) displacement (x, y, yaw) of a body point [a, b] for the
+    coordinate values ``values`` (in the order of ``dofs``); its derivative at zero is
+    :func:`point_jacobian`."""
+    q = dict(zip(dofs, values))
+    a, b = point
+    psi = q.get("yaw", 0.0)
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([q.get("x", 0.0) + a * c - b * s - a, q.get("y", 0.0) + a * s + b * c - b, psi])
+
+
+def involves(dofs, point, direction: str) -> bool:
+    """Whether the displacement of ``point`` in ``direction`` depends on a coordinate of ``dofs``."""
+    row = point_jacobian(dofs, point)[DIRECTIONS.index(direction)]
+    return bool(np.any(row != 0.0))
+
+
+def direction_dimension(direction: str, kind: str) -> str:
+    """The unit dimension of a connection's ``kind`` (``"stiffness"`` or ``"damping"``) in ``direction``."""
+    return ("angular_" if direction == "yaw" else "") + kind

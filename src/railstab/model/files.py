@@ -1,0 +1,178 @@
+"""Model files: reading TOML (a path or a bundled model), key-path overrides and variants.
+
+Variants (``[variants.NAME]``) and command-line overrides (``--set``) are key-path
+assignments applied to the raw file before validation (:mod:`railstab.model.schema`),
+so they are checked exactly like the file itself.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from ..errors import ModelError
+from .checks import check_keys, suggest
+
+__all__ = ["bundled_models", "read_source", "parse_override", "apply_override", "apply_variant", "copy_tree",
+           "TOP_KEYS", "LISTS"]
+
+TOP_KEYS = ("model", "parameters", "bodies", "wheelsets", "connections", "constraints", "variants")
+_VARIANT_KEYS = ("description", "set")
+LISTS = ("bodies", "wheelsets", "connections", "constraints")
+
+
+def _bundled_dir():
+    return resources.files("railstab").joinpath("models")
+
+
+def bundled_models() -> dict[str, dict]:
+    """The bundled models: name -> {"title", "variants", "default_variant"}."""
+    out = {}
+    for entry in sorted(_bundled_dir().iterdir(), key=lambda p: p.name):
+        if entry.name.endswith(".toml"):
+            data = tomllib.loads(entry.read_text())
+            meta = data.get("model", {})
+            out[entry.name[:-5]] = {"title": str(meta.get("name", "")),
+                                    "variants": list(data.get("variants", {})),
+                                    "default_variant": meta.get("default_variant")}
+    return out
+
+
+def read_source(source: str | Path) -> tuple[dict, str]:
+    path = Path(source)
+    if path.suffix != ".toml" and not path.exists():
+        names = bundled_models()
+        if str(source) in names:
+            text = _bundled_dir().joinpath(f"{source}.toml").read_text()
+            label = f"{source} (bundled)"
+            try:
+                return tomllib.loads(text), label
+            except tomllib.TOMLDecodeError as exc:  # pragma: no cover - bundled files are tested
+                raise ModelError(f"malformed TOML: {exc}", label) from None
+        raise ModelError(
+            f"no such model file or bundled model{suggest(str(source), names)}"
+            + ("" if suggest(str(source), names) else "; 'railstab models' lists the bundled ones"),
+            str(source),
+        )
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ModelError("no such file", str(source)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ModelError(f"cannot be read: {exc}", str(source)) from None
+    try:
+        return tomllib.loads(text), str(source)
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelError(f"malformed TOML: {exc}", str(source)) from None
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Split ``NAME=VALUE`` from the command line; VALUE is read as a TOML value
+    when it is one (``4e6``, ``["x", "y"]``, ``true``) and as a string otherwise
+    (``4 MN/m``)."""
+    if "=" not in text:
+        raise ModelError(f"expected NAME=VALUE, got {text!r}", "--set")
+    name, value = text.split("=", 1)
+    name, value = name.strip(), value.strip()
+    if not name:
+        raise ModelError(f"expected NAME=VALUE, got {text!r}", "--set")
+    try:
+        parsed = tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value
+    return name, parsed
+
+
+def apply_override(raw: dict, path: str, value: Any, origin: str) -> list[str]:
+    """Assign ``value`` at key path ``path`` in the raw model dict (in place).
+
+    Returns the concrete keys assigned, in the form error messages use
+    (``connections[primary-1L].stiffness.x``, ``parameters.ky``).
+    """
+    params = raw.setdefault("parameters", {})
+    if "." not in path:
+        if path in params:
+            params[path] = value
+            return [f"parameters.{path}"]
+        hint = suggest(path, list(params)) if params else ""
+        for top in LISTS:  # a key of the entries, e.g. "conicity" -> "wheelsets.*.conicity"
+            if any(isinstance(e, dict) and path in e for e in raw.get(top, [])):
+                hint = f"; did you mean {top}.*.{path}?"
+                break
+        raise ModelError(f"{path!r} is neither a parameter nor a key path{hint}", origin, path)
+    segs = path.split(".")
+    if segs[0] not in TOP_KEYS or segs[0] == "variants":
+        raise ModelError(f"unknown top-level key {segs[0]!r}{suggest(segs[0], TOP_KEYS[:-1])}",
+                         origin, path)
+    if segs[0] == "parameters" and len(segs) == 2 and segs[1] not in params:
+        raise ModelError(f"no parameter {segs[1]!r}{suggest(segs[1], params)}", origin, path)
+    if segs[:2] == ["model", "default_variant"]:
+        raise ModelError("the default variant cannot be overridden; choose one with --variant", origin, path)
+    nodes = [(raw, "")]
+    done: list[str] = []
+    for i, seg in enumerate(segs):
+        last = i == len(segs) - 1
+        new_nodes = []
+        for node, where in nodes:
+            if isinstance(node, list):
+                names = [str(e.get("name", "")) for e in node if isinstance(e, dict)]
+                hits = [e for e in node if isinstance(e, dict) and fnmatch.fnmatchcase(str(e.get("name", "")), seg)]
+                if not hits:
+                    raise ModelError(f"no entry named {seg!r} in {'.'.join(segs[:i])}{suggest(seg, names)}",
+                                     origin, path)
+                if last:
+                    raise ModelError("a key path must end at a key, not at a named entry", origin, path)
+                new_nodes.extend((e, f"{where}[{e.get('name')}]") for e in hits)
+            elif isinstance(node, dict):
+                here = f"{where}.{seg}" if where else seg
+                if last:
+                    node[seg] = copy_tree(value)
+                    done.append(here)
+                    continue
+                if seg not in node:
+                    if segs[0] in LISTS and i == 0:
+                        raise ModelError(f"the model has no {seg!r}", origin, path)
+                    node[seg] = {}
+                new_nodes.append((node[seg], here))
+            else:
+                raise ModelError(f"{'.'.join(segs[:i])!r} is a value, not a table", origin, path)
+        nodes = new_nodes
+    return done
+
+
+def apply_variant(raw: dict, variant: str, source: str) -> list[tuple[str, str]]:
+    variants = raw.get("variants", {})
+    if not isinstance(variants, dict):
+        raise ModelError("expected a table of variants", source, "variants")
+    if variant in variants:
+        parts = [variant]
+    elif "+" in variant and all(p in variants for p in variant.split("+")):
+        parts = variant.split("+")  # composed variants: SAJ+SCX = SAJ then SCX
+    else:
+        raise ModelError(f"no variant {variant!r}{suggest(variant, variants)}", source, "--variant")
+    origins = []
+    for part in parts:
+        spec = variants[part]
+        where = f"variants.{part}"
+        if not isinstance(spec, dict):
+            raise ModelError("expected a table with 'set'", source, where)
+        check_keys(spec, _VARIANT_KEYS, source, where)
+        sets = spec.get("set", {})
+        if not isinstance(sets, dict):
+            raise ModelError("expected a table of key paths", source, f"{where}.set")
+        for path, value in sets.items():
+            origin = f"{source}: {where}.set"
+            origins += [(key, f"{origin}: {path}") for key in apply_override(raw, path, value, origin)]
+    return origins
+
+
+def copy_tree(node):
+    """A copy of TOML data (dicts, lists, scalars): what copy.deepcopy does, several times faster."""
+    if isinstance(node, dict):
+        return {k: copy_tree(v) for k, v in node.items()}
+    if isinstance(node, list):
+        return [copy_tree(v) for v in node]
+    return node

@@ -1,0 +1,216 @@
+"""Model files: TOML in, a validated :class:`Model` out.
+
+A model file is data.  Values are numbers (SI) or strings with units
+(``"2 MN/m"``) converted by pint, or the name of an entry of ``[parameters]``.
+Nothing in a file is evaluated as code.  Variants (``[variants.NAME]``) and
+command-line overrides (``--set``) are key-path assignments applied to the raw
+file before validation, so they are checked exactly like the file itself.
+
+The pipeline is ``load_model(path) -> Model``; everything downstream
+(:mod:`railstab.mechanics.assembly`) reads only the validated :class:`Model`.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+from ..errors import ModelError, RailstabWarning
+from ..mechanics.elements import Body, Vehicle
+from ..mechanics.kinematics import GROUND
+from .checks import check_keys
+from .files import LISTS, TOP_KEYS, apply_override, apply_variant, copy_tree, read_source
+from .schema import (MODEL_KEYS, NAME_RE, Resolver, check_parameter_chain, validate_body, validate_connection,
+                     validate_constraint, validate_wheelset)
+
+__all__ = ["Model", "load_model", "model_from_dict"]
+
+
+@dataclass
+class Model(Vehicle):
+    """A validated vehicle model: the :class:`~railstab.mechanics.elements.Vehicle` of a file.
+
+    Attributes
+    ----------
+    bodies : list of Body
+        Bodies then wheelsets, in file order (this is the coordinate order).
+    connections : list of Connection
+    constraints : list of Constraint
+    name : str
+    source : str
+        The file (or bundled model) it was read from.
+    variant : str or None
+        The variant applied, if any.
+    speed : float or None
+        Default analysis speed, m/s.
+    variants : dict
+        Variant name -> description, of the file.
+    parameters : dict
+        Parameter name -> raw value after overrides.
+    """
+
+    name: str = ""
+    source: str = "<model>"
+    variant: str | None = None
+    speed: float | None = None
+    variants: dict[str, str] = field(default_factory=dict)
+    parameters: dict[str, Any] = field(default_factory=dict)
+    description: str = ""
+    raw: dict = field(default_factory=dict, repr=False)
+    #: The overrides applied at load time (``--set``), kept so that :meth:`with_overrides` adds to them.
+    overrides: list = field(default_factory=list, repr=False)
+    #: Every key resolved to a number -> the parameters its value went through, with their signs.
+    references: dict = field(default_factory=dict, repr=False)
+    #: The raw data validated (the file with the variant and overrides applied).
+    data: dict = field(default_factory=dict, repr=False)
+
+    def with_overrides(self, overrides: Iterable[tuple[str, Any]] = (), variant: str | None = None) -> "Model":
+        """A new model from this one's file with further overrides or another variant."""
+        return model_from_dict(self.raw, source=self.source, variant=variant or self.variant or "none",
+                               overrides=list(self.overrides) + list(overrides), _pristine=True)
+
+
+def model_from_dict(raw: Mapping, source: str = "<model>", variant: str | None = None,
+                    overrides: Iterable[tuple[str, Any]] = (), _pristine: bool = False) -> Model:
+    """Validate a raw model (as read from TOML) and return a :class:`Model`.
+
+    Parameters
+    ----------
+    raw : mapping
+        The TOML document as a dict.
+    source : str
+        Name used in error messages.
+    variant : str, optional
+        A variant of ``[variants]`` to apply (``"A+B"`` applies A then B).
+    overrides : iterable of (str, value)
+        Key-path or parameter assignments applied after the variant.
+
+    Raises
+    ------
+    ModelError
+        With the file, the key and what was expected.
+    """
+    # the file as read is kept in the model (for with_overrides); a model's own raw is never
+    # changed, so rebuilding from it needs no second copy
+    original = raw if _pristine else copy_tree(dict(raw))
+    data = copy_tree(dict(raw))
+    check_keys(data, TOP_KEYS, source, "")
+    for k in LISTS:
+        if k in data and (not isinstance(data[k], list) or not all(isinstance(e, dict) for e in data[k])):
+            raise ModelError(f"expected an array of tables [[{k}]]", source, k)
+    for k in ("model", "parameters", "variants"):
+        if k in data and not isinstance(data[k], dict):
+            raise ModelError("expected a table", source, k)
+    if variant is None:
+        dv = data.get("model", {}).get("default_variant")
+        if dv is not None and not isinstance(dv, str):
+            raise ModelError("expected the name of a variant", source, "model.default_variant")
+        variant = dv
+    origins: list[tuple[str, str]] = []   # (key assigned, who assigned it), for error messages
+    if variant and variant.lower() != "none":
+        origins += apply_variant(data, variant, source)
+    elif variant:
+        variant = None
+    for path, value in overrides:
+        origins += [(key, f"--set {path}") for key in apply_override(data, path, value, "--set")]
+    try:
+        model = _validate(data, original, source, variant, origins)
+        model.overrides = list(overrides)
+        return model
+    except ModelError as exc:
+        if exc.key and exc.source == source:
+            for key, origin in reversed(origins):
+                if exc.key == key or exc.key.startswith((key + ".", key + "[")):
+                    raise ModelError(exc.message, f"{origin} (in {source})", exc.key) from None
+        raise
+
+
+def _validate(data: dict, original: dict, source: str, variant: str | None, origins) -> Model:
+    """Validation proper of a raw model with its variant and overrides applied."""
+
+    meta = data.get("model", {})
+    check_keys(meta, MODEL_KEYS, source, "model")
+    params = data.get("parameters", {})
+    for k in params:
+        if not NAME_RE.match(k):
+            raise ModelError(f"parameter name {k!r} may use letters, digits, '_', '-' and '+' only",
+                             source, f"parameters.{k}")
+    res = Resolver(params, source)
+    # resolve each parameter once so that cycles and bad values are reported even if unused
+    for k in params:
+        check_parameter_chain(params, k, source)
+
+    bodies: list[Body] = []
+    for i, e in enumerate(data.get("bodies", [])):
+        bodies.append(validate_body(e, res, source, f"bodies[{e.get('name', i)}]"))
+    for i, e in enumerate(data.get("wheelsets", [])):
+        bodies.append(validate_wheelset(e, res, source, f"wheelsets[{e.get('name', i)}]"))
+    if not bodies:
+        raise ModelError("the model has no bodies and no wheelsets", source, "bodies")
+    names = [b.name for b in bodies]
+    for n in names:
+        if n == GROUND:
+            raise ModelError("'ground' is the fixed body and cannot be defined", source, "bodies")
+        if names.count(n) > 1:
+            raise ModelError(f"two bodies are named {n!r}", source, "bodies")
+    if not any(b.dofs for b in bodies):
+        raise ModelError("the model has no degrees of freedom", source, "bodies")
+    by_name = {b.name: b for b in bodies}
+    connections = [validate_connection(e, res, by_name, source, f"connections[{e.get('name', i)}]")
+                   for i, e in enumerate(data.get("connections", []))]
+    cnames = [c.name for c in connections]
+    for n in cnames:
+        if cnames.count(n) > 1:
+            raise ModelError(f"two connections are named {n!r}", source, "connections")
+    coords = [f"{b.name}.{d}" for b in bodies for d in b.dofs]
+    constraints = [validate_constraint(e, res, coords, source, f"constraints[{e.get('name', i)}]")
+                   for i, e in enumerate(data.get("constraints", []))]
+    linked = {b for c in connections for b in c.between}
+    linked |= {t.split(".")[0] for c in constraints for t in c.terms}
+    for b in bodies:
+        if b.dofs and b.name not in linked and not b.is_wheelset:
+            warnings.warn(f"{source}: body {b.name!r} is connected to nothing: its motion is free "
+                          "(zero eigenvalues)", RailstabWarning, stacklevel=3)
+    speed = None
+    if meta.get("speed") is not None:
+        speed = res(meta["speed"], "speed", "model.speed")
+        if not speed > 0:
+            raise ModelError(f"the speed must be positive, got {speed:g} m/s", source, "model.speed")
+    name = meta.get("name", Path(source).stem)
+    variants = {k: str(v.get("description", "")) if isinstance(v, dict) else ""
+                for k, v in data.get("variants", {}).items()}
+    return Model(name=str(name), source=source, variant=variant, speed=speed, bodies=bodies,
+                 connections=connections, constraints=constraints, variants=variants,
+                 parameters=dict(params), description=str(meta.get("description", "")), raw=original,
+                 references=res.references, data=data)
+
+
+def load_model(source: str | Path, variant: str | None = None,
+               overrides: Iterable[tuple[str, Any]] = ()) -> Model:
+    """Read and validate a model file or bundled model.
+
+    Parameters
+    ----------
+    source : str or path
+        A TOML file, or the name of a bundled model (see :func:`bundled_models`).
+    variant : str, optional
+        A variant of the file's ``[variants]``.
+    overrides : iterable of (str, value), optional
+        ``(name, value)`` pairs: a parameter name or a key path such as
+        ``"connections.primary-*.stiffness.x"``, values as in the file.
+
+    Returns
+    -------
+    Model
+
+    Examples
+    --------
+    >>> from railstab import load_model
+    >>> m = load_model("wheelset")
+    >>> m.coordinates[:2]
+    ['ws.x', 'ws.y']
+    """
+    raw, label = read_source(source)
+    return model_from_dict(raw, source=label, variant=variant, overrides=list(overrides))

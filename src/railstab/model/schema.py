@@ -1,0 +1,356 @@
+"""Validation of the entries of a model file, one rule per element kind.
+
+:class:`Resolver` turns raw values into SI floats (numbers, strings with units, names of
+parameters, ``-name``), remembering which parameters every key went through; the
+``validate_*`` functions check one entry of ``[[bodies]]``, ``[[wheelsets]]``,
+``[[connections]]`` or ``[[constraints]]`` and return the element of
+:mod:`railstab.mechanics.elements`.  Design studies call them again on single entries
+(:mod:`railstab.study.parametric`).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+from typing import Any, Mapping
+
+from ..errors import ModelError
+from ..mechanics.contact.creep import hertz_contact, kalker_coefficients, shear_modulus
+from ..mechanics.elements import Body, Connection, Constraint, Wheelset
+from ..mechanics.kinematics import BODY_DOFS, DIRECTIONS, GROUND, WHEELSET_DOFS
+from ..units import to_si
+from .checks import check_keys, suggest
+
+__all__ = ["Resolver", "validate_body", "validate_wheelset", "validate_connection", "validate_constraint",
+           "check_parameter_chain", "NAME_RE", "MODEL_KEYS"]
+
+NAME_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_\-+]*$")
+
+MODEL_KEYS = ("name", "speed", "description", "source", "default_variant")
+_BODY_KEYS = ("name", "label", "mass", "yaw_inertia", "dofs", "description")
+_WHEELSET_KEYS = (
+    "name", "label", "mass", "yaw_inertia", "spin_inertia", "dofs", "rolling_radius",
+    "half_contact_distance", "conicity", "creep", "gravitational_stiffness", "description",
+)
+_CONNECTION_KEYS = ("name", "between", "at", "stiffness", "damping", "rigid", "description")
+_CONSTRAINT_KEYS = ("name", "terms", "description")
+
+
+
+class Resolver:
+    """Turns raw values into SI floats, following parameter names (with cycle detection).
+
+    It remembers, for every key it resolved, the parameters the value went through and
+    the sign each one enters with (``"-name"``): ``references[key] = [(name, sign), ...]``.
+    Design studies use this to know which fields a parameter sets (:mod:`railstab.parametric`).
+    """
+
+    def __init__(self, params: Mapping[str, Any], source: str):
+        self.params = dict(params)
+        self.source = source
+        self.references: dict[str, list[tuple[str, float]]] = {}
+
+    def __call__(self, value: Any, dimension: str, key: str, _chain: tuple[str, ...] = (),
+                 _sign: float = 1.0, _field: str | None = None) -> float:
+        field_key = key if _field is None else _field
+        if _field is None:
+            self.references[field_key] = []
+        if isinstance(value, str) and value.strip().startswith("-") and value.strip()[1:].strip() in self.params:
+            # "-s1": minus a parameter
+            return -self(value.strip()[1:].strip(), dimension, key, _chain, -_sign, field_key)
+        if isinstance(value, str) and value.strip() in self.params:
+            name = value.strip()
+            if name in _chain:
+                cycle = " -> ".join(_chain + (name,))
+                raise ModelError(f"parameter refers to itself ({cycle})", self.source, f"parameters.{_chain[0]}")
+            self.references[field_key].append((name, _sign))
+            return self(self.params[name], dimension, f"parameters.{name}", _chain + (name,), _sign, field_key)
+        if isinstance(value, str):
+            try:
+                return to_si(value, dimension, source=self.source, key=key)
+            except ModelError as exc:
+                close = difflib.get_close_matches(value.strip().lstrip("-"), list(self.params), n=1, cutoff=0.6)
+                if close and not any(c.isdigit() for c in value):
+                    raise ModelError(f"{exc.message}; no parameter is named {value.strip()!r} either; "
+                                     f"did you mean {close[0]!r}?", self.source, key) from None
+                raise
+        return to_si(value, dimension, source=self.source, key=key)
+
+
+def _table(value, source, key) -> dict:
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ModelError(f"expected a table, got {value!r}", source, key)
+    return value
+
+
+def _name(entry: Mapping, source: str, where: str) -> str:
+    name = entry.get("name")
+    if not isinstance(name, str) or not name:
+        raise ModelError("every entry needs a 'name' (a non-empty string)", source, where)
+    if not NAME_RE.match(name):
+        raise ModelError(f"name {name!r} may use letters, digits, '_', '-' and '+' only", source, where)
+    return name
+
+
+def _positive(res, value, dim, source, key, what) -> float:
+    if value is None:
+        raise ModelError(f"missing: {what} is needed", source, key)
+    v = res(value, dim, key)
+    if not v > 0:
+        raise ModelError(f"{what} must be positive, got {v:g}", source, key)
+    return v
+
+
+def _dofs(entry, allowed, source, where) -> tuple[str, ...]:
+    dofs = entry.get("dofs", list(allowed))
+    if not isinstance(dofs, list) or not all(isinstance(d, str) for d in dofs):
+        raise ModelError(f"expected a list of degrees of freedom from {list(allowed)}", source, f"{where}.dofs")
+    for d in dofs:
+        if d not in allowed:
+            raise ModelError(f"unknown degree of freedom {d!r}{suggest(d, allowed)}", source, f"{where}.dofs")
+    if len(set(dofs)) != len(dofs):
+        raise ModelError("a degree of freedom is listed twice", source, f"{where}.dofs")
+    return tuple(d for d in allowed if d in dofs)  # canonical order x, y, spin, yaw
+
+
+def validate_body(entry, res, source, where) -> Body:
+    check_keys(entry, _BODY_KEYS, source, where)
+    name = _name(entry, source, where)
+    dofs = _dofs(entry, BODY_DOFS, source, where)
+    mass = _positive(res, entry.get("mass"), "mass", source, f"{where}.mass", "the mass") \
+        if ("x" in dofs or "y" in dofs) else float(res(entry.get("mass", 0.0), "mass", f"{where}.mass"))
+    yaw = _positive(res, entry.get("yaw_inertia"), "inertia", source, f"{where}.yaw_inertia", "the yaw inertia") \
+        if "yaw" in dofs else float(res(entry.get("yaw_inertia", 0.0), "inertia", f"{where}.yaw_inertia"))
+    label, dof_labels = _labels(entry, re.sub(r"[\d_\-+]+$", "", name) or name, dofs, source, where)
+    return Body(name=name, label=label, mass=mass, yaw_inertia=yaw, dofs=dofs, dof_labels=dof_labels)
+
+
+def _labels(entry, default: str, dofs, source, where):
+    """``label`` is a string, or a table of labels per degree of freedom (e.g. the
+    body-with-bolster of the paper: x, y "carbody", yaw "bolster")."""
+    label = entry.get("label", default)
+    if isinstance(label, str):
+        return label, {}
+    if isinstance(label, dict):
+        for d, v in label.items():
+            if d not in dofs:
+                raise ModelError(f"unknown degree of freedom {d!r}{suggest(d, dofs)}", source, f"{where}.label")
+            if not isinstance(v, str):
+                raise ModelError("expected a string", source, f"{where}.label.{d}")
+        return default, dict(label)
+    raise ModelError("expected a string or a table of strings per degree of freedom", source, f"{where}.label")
+
+
+def _creep(creep, res, source, where) -> tuple[float, float, str]:
+    key = f"{where}.creep"
+    if not isinstance(creep, dict) or not creep:
+        raise ModelError("expected a table: {f11, f22}, {G, a, b, poisson}, {G, ab, c11, c22} or {hertz = {...}}",
+                         source, key)
+    keys = set(creep)
+    forms = {
+        "direct": {"f11", "f22"},
+        "table": {"G", "a", "b", "poisson"},
+        "given": {"G", "ab", "c11", "c22"},
+    }
+    for form, need in forms.items():
+        if keys == need:
+            break
+    else:
+        if "hertz" in keys and keys <= {"hertz", "c11", "c22"}:
+            form = "hertz"
+        else:
+            allowed = sorted(set().union(*forms.values()) | {"hertz"})
+            for k in keys:
+                if k not in allowed:
+                    raise ModelError(f"unknown key {k!r}{suggest(k, allowed)}", source, f"{key}.{k}")
+            raise ModelError(
+                f"incomplete creep coefficients {sorted(keys)}: give f11 and f22; or G, a, b and poisson; "
+                "or G, ab, c11 and c22; or hertz = {normal_load, wheel_radius, rail_crown_radius, E, poisson}",
+                source, key)
+    if form == "direct":
+        f11 = _positive(res, creep["f11"], "force", source, f"{key}.f11", "f11")
+        f22 = _positive(res, creep["f22"], "force", source, f"{key}.f22", "f22")
+        return f11, f22, "given"
+    if form == "given":
+        g = _positive(res, creep["G"], "pressure", source, f"{key}.G", "G")
+        ab = _positive(res, creep["ab"], "area", source, f"{key}.ab", "ab")
+        c11 = _positive(res, creep["c11"], "dimensionless", source, f"{key}.c11", "c11")
+        c22 = _positive(res, creep["c22"], "dimensionless", source, f"{key}.c22", "c22")
+        return g * ab * c11, g * ab * c22, f"G*ab*C with C11={c11:.4g}, C22={c22:.4g}"
+    if form == "table":
+        g = _positive(res, creep["G"], "pressure", source, f"{key}.G", "G")
+        a = _positive(res, creep["a"], "length", source, f"{key}.a", "a")
+        b = _positive(res, creep["b"], "length", source, f"{key}.b", "b")
+        nu = res(creep["poisson"], "dimensionless", f"{key}.poisson")
+        try:
+            c11, c22 = kalker_coefficients(a / b, nu)
+        except ValueError as exc:
+            raise ModelError(str(exc), source, key) from None
+        return g * a * b * c11, g * a * b * c22, f"Kalker's table, a/b={a / b:.4g}: C11={c11:.4g}, C22={c22:.4g}"
+    # hertz
+    h = creep["hertz"]
+    hk = f"{key}.hertz"
+    if not isinstance(h, dict):
+        raise ModelError("expected a table {normal_load, wheel_radius, rail_crown_radius, E, poisson}", source, hk)
+    allowed = ("normal_load", "wheel_radius", "rail_crown_radius", "E", "poisson", "wheel_transverse_radius")
+    check_keys(h, allowed, source, hk)
+    for k in allowed[:5]:
+        if k not in h:
+            raise ModelError(f"missing key {k!r}", source, hk)
+    load = _positive(res, h["normal_load"], "force", source, f"{hk}.normal_load", "the normal load")
+    rw = _positive(res, h["wheel_radius"], "length", source, f"{hk}.wheel_radius", "the wheel radius")
+    rr = _positive(res, h["rail_crown_radius"], "length", source, f"{hk}.rail_crown_radius", "the crown radius")
+    e = _positive(res, h["E"], "pressure", source, f"{hk}.E", "E")
+    nu = res(h["poisson"], "dimensionless", f"{hk}.poisson")
+    if not 0 <= nu < 0.5:
+        raise ModelError(f"poisson must be within 0 to 0.5, got {nu:g}", source, f"{hk}.poisson")
+    rt = res(h.get("wheel_transverse_radius", math.inf), "length", f"{hk}.wheel_transverse_radius") \
+        if "wheel_transverse_radius" in h else math.inf
+    try:
+        contact = hertz_contact(load, rw, rr, e, nu, rt)
+    except ValueError as exc:
+        raise ModelError(str(exc), source, hk) from None
+    g = shear_modulus(e, nu)
+    ab = contact.a * contact.b
+    if "c11" in creep or "c22" in creep:
+        if not {"c11", "c22"} <= keys:
+            raise ModelError("give both c11 and c22, or neither", source, key)
+        c11 = _positive(res, creep["c11"], "dimensionless", source, f"{key}.c11", "c11")
+        c22 = _positive(res, creep["c22"], "dimensionless", source, f"{key}.c22", "c22")
+        how = "given"
+    else:
+        try:
+            c11, c22 = kalker_coefficients(contact.a / contact.b, nu)
+        except ValueError as exc:
+            raise ModelError(str(exc), source, hk) from None
+        how = "Kalker's table"
+    origin = (f"Hertz a={contact.a * 1e3:.3f} mm, b={contact.b * 1e3:.3f} mm, G={g:.4g} Pa; "
+              f"{how} C11={c11:.4g}, C22={c22:.4g}")
+    return g * ab * c11, g * ab * c22, origin
+
+
+def validate_wheelset(entry, res, source, where) -> Wheelset:
+    check_keys(entry, _WHEELSET_KEYS, source, where)
+    name = _name(entry, source, where)
+    dofs = _dofs(entry, WHEELSET_DOFS, source, where)
+    mass = _positive(res, entry.get("mass"), "mass", source, f"{where}.mass", "the mass") \
+        if ("x" in dofs or "y" in dofs) else res(entry.get("mass", 0.0), "mass", f"{where}.mass")
+    yaw = _positive(res, entry.get("yaw_inertia"), "inertia", source, f"{where}.yaw_inertia", "the yaw inertia") \
+        if "yaw" in dofs else res(entry.get("yaw_inertia", 0.0), "inertia", f"{where}.yaw_inertia")
+    spin = _positive(res, entry.get("spin_inertia"), "inertia", source, f"{where}.spin_inertia",
+                     "the spin inertia") if "spin" in dofs else \
+        res(entry.get("spin_inertia", 0.0), "inertia", f"{where}.spin_inertia")
+    r = _positive(res, entry.get("rolling_radius"), "length", source, f"{where}.rolling_radius", "the rolling radius")
+    s = _positive(res, entry.get("half_contact_distance"), "length", source, f"{where}.half_contact_distance",
+                  "the half contact distance")
+    if entry.get("conicity") is None:
+        raise ModelError("missing: the conicity is needed", source, f"{where}.conicity")
+    lam = res(entry["conicity"], "dimensionless", f"{where}.conicity")
+    if lam < 0:
+        raise ModelError(f"the conicity must not be negative, got {lam:g}", source, f"{where}.conicity")
+    if "creep" not in entry:
+        raise ModelError("missing: creep coefficients are needed", source, f"{where}.creep")
+    f11, f22, origin = _creep(entry["creep"], res, source, where)
+    grav = _table(entry.get("gravitational_stiffness"), source, f"{where}.gravitational_stiffness")
+    check_keys(grav, ("lateral", "yaw"), source, f"{where}.gravitational_stiffness")
+    g_lat = res(grav.get("lateral", 0.0), "stiffness", f"{where}.gravitational_stiffness.lateral")
+    g_yaw = res(grav.get("yaw", 0.0), "angular_stiffness", f"{where}.gravitational_stiffness.yaw")
+    label, dof_labels = _labels(entry, "wheelset", dofs, source, where)
+    return Wheelset(name=name, label=label, mass=mass, yaw_inertia=yaw, dofs=dofs, dof_labels=dof_labels,
+                    spin_inertia=spin,
+                    rolling_radius=r, half_contact_distance=s, conicity=lam, f11=f11, f22=f22,
+                    gravitational_lateral=g_lat, gravitational_yaw=g_yaw, creep_origin=origin)
+
+
+def _point(value, res, source, key) -> tuple[float, float]:
+    if not isinstance(value, list) or len(value) != 2:
+        raise ModelError(f"expected a point [x, y] of two numbers (m), got {value!r}", source, key)
+    return (res(value[0], "length", f"{key}[0]"), res(value[1], "length", f"{key}[1]"))
+
+
+def validate_connection(entry, res, bodies: Mapping[str, Body], source, where) -> Connection:
+    check_keys(entry, _CONNECTION_KEYS, source, where)
+    name = _name(entry, source, where)
+    between = entry.get("between")
+    if not isinstance(between, list) or len(between) != 2 or not all(isinstance(b, str) for b in between):
+        raise ModelError(f"expected two body names, got {between!r}", source, f"{where}.between")
+    known = list(bodies) + [GROUND]
+    for b in between:
+        if b not in known:
+            raise ModelError(f"unknown body {b!r}{suggest(b, known)}", source, f"{where}.between")
+    if between[0] == between[1]:
+        raise ModelError(f"connects {between[0]!r} to itself", source, f"{where}.between")
+    at = entry.get("at", [[0.0, 0.0], [0.0, 0.0]])
+    if not isinstance(at, list) or len(at) != 2:
+        raise ModelError(f"expected two points [[x1, y1], [x2, y2]] (m), got {at!r}", source, f"{where}.at")
+    pts = (_point(at[0], res, source, f"{where}.at[0]"), _point(at[1], res, source, f"{where}.at[1]"))
+    k_raw = _table(entry.get("stiffness"), source, f"{where}.stiffness")
+    c_raw = _table(entry.get("damping"), source, f"{where}.damping")
+    check_keys(k_raw, DIRECTIONS, source, f"{where}.stiffness")
+    check_keys(c_raw, DIRECTIONS, source, f"{where}.damping")
+    stiff = {d: res(v, "angular_stiffness" if d == "yaw" else "stiffness", f"{where}.stiffness.{d}")
+             for d, v in k_raw.items()}
+    damp = {d: res(v, "angular_damping" if d == "yaw" else "damping", f"{where}.damping.{d}")
+            for d, v in c_raw.items()}
+    for table, what in ((stiff, "stiffness"), (damp, "damping")):
+        for d, v in table.items():
+            if v < 0:
+                raise ModelError(f"a {what} must not be negative, got {v:g}", source, f"{where}.{what}.{d}")
+    rigid = entry.get("rigid", [])
+    if not isinstance(rigid, list) or not all(isinstance(d, str) for d in rigid):
+        raise ModelError(f"expected a list of directions from {list(DIRECTIONS)}", source, f"{where}.rigid")
+    for d in rigid:
+        if d not in DIRECTIONS:
+            raise ModelError(f"unknown direction {d!r}{suggest(d, DIRECTIONS)}", source, f"{where}.rigid")
+    if len(set(rigid)) != len(rigid):
+        raise ModelError("a direction is listed twice", source, f"{where}.rigid")
+    # a rigid direction must involve a degree of freedom of one of the two bodies
+    for d in rigid:
+        involved = False
+        for bname, (px, py) in zip(between, pts):
+            if bname == GROUND:
+                continue
+            dofs = bodies[bname].dofs
+            if d == "x":
+                involved |= "x" in dofs or ("yaw" in dofs and py != 0.0)
+            elif d == "y":
+                involved |= "y" in dofs or ("yaw" in dofs and px != 0.0)
+            else:
+                involved |= "yaw" in dofs
+        if not involved:
+            raise ModelError(f"rigid direction {d!r} names no degree of freedom of {between[0]!r} or "
+                             f"{between[1]!r}", source, f"{where}.rigid")
+    return Connection(name=name, between=(between[0], between[1]), at=pts, stiffness=stiff, damping=damp,
+                      rigid=tuple(d for d in DIRECTIONS if d in rigid))
+
+
+def validate_constraint(entry, res, coords: list[str], source, where) -> Constraint:
+    check_keys(entry, _CONSTRAINT_KEYS, source, where)
+    name = _name(entry, source, where)
+    terms = entry.get("terms")
+    if not isinstance(terms, dict) or not terms:
+        raise ModelError('expected a table of coefficients, e.g. { "ws1.x" = 1.0, "frame.x" = -1.0 }',
+                         source, f"{where}.terms")
+    out = {}
+    for c, v in terms.items():
+        if c not in coords:
+            raise ModelError(f"unknown coordinate {c!r}{suggest(c, coords)}", source, f"{where}.terms")
+        out[c] = res(v, "dimensionless", f"{where}.terms.{c}")
+    if all(v == 0 for v in out.values()):
+        raise ModelError("all coefficients are zero", source, f"{where}.terms")
+    return Constraint(name=name, terms=out)
+
+
+def check_parameter_chain(params: Mapping[str, Any], start: str, source: str) -> None:
+    chain = [start]
+    v = params[start]
+    while isinstance(v, str) and v.strip() in params:
+        nxt = v.strip()
+        if nxt in chain:
+            raise ModelError(f"parameter refers to itself ({' -> '.join(chain + [nxt])})", source,
+                             f"parameters.{start}")
+        chain.append(nxt)
+        v = params[nxt]

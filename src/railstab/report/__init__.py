@@ -1,0 +1,1 @@
+"""Presentation: the engineer's tables, JSON and CSV, progress bars."""
