@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 import railstab  # noqa: E402
 from naive import naive_eig  # noqa: E402
-from railstab.analysis.critical.search import CriticalSpeedSolver, critical_speed  # noqa: E402
+from railstab import CriticalSpeedSolver, critical_speed  # noqa: E402
 from railstab.analysis.tracking import sweep  # noqa: E402
 
 CASES = [  # name, variant, range (m/s)

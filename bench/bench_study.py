@@ -22,7 +22,7 @@ import time
 import numpy as np
 
 import railstab
-from railstab.analysis.critical.search import critical_speed
+from railstab import critical_speed
 from railstab.study import parse_sample, run_study, sample_points
 
 MODEL, VARIANT, VMIN, VMAX = "paper-18-100", "SAJ", 1.0, 100.0

@@ -15,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from railstab.analysis.variants import compare, mac, stiff_limit
-from railstab.analysis.critical.search import critical_speed
+from railstab.analysis.variants import compare, mac
+from railstab.analysis.limit import stiff_limit
+from railstab import critical_speed
 from railstab.report.tables import format_eigenvalue
 
 # ----------------------------------------------------------------------------- the paper's numbers

@@ -6,9 +6,9 @@ import pytest
 from scipy.optimize import brentq
 
 from railstab import assemble, formulate, load_model
-from railstab.analysis.critical.search import critical_speed
+from railstab import critical_speed
 from railstab.linear.eigen import eig_lr, eigenvalue_derivatives
-from railstab.analysis.spectrum import spectrum
+from railstab import spectrum
 
 from conftest import build
 
@@ -104,7 +104,7 @@ def test_derivative_equals_finite_difference():
     form = formulate(assemble(model), "nullspace")
     v, h = 40.0, 1e-4
     w, vr, vl = eig_lr(form.state_matrix(v))
-    d = eigenvalue_derivatives(form.inverse_speed, v, w, vr, vl)
+    d = eigenvalue_derivatives(form.derivative(v), w, vr, vl)
     wp = np.linalg.eigvals(form.state_matrix(v + h))
     wm = np.linalg.eigvals(form.state_matrix(v - h))
     checked = 0
@@ -157,7 +157,7 @@ def test_bad_ranges_are_refused():
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from railstab.analysis.critical.search import CriticalSpeedSolver
+from railstab import CriticalSpeedSolver
 
 _SOLVERS = {}
 
@@ -219,7 +219,7 @@ def test_every_reported_crossing_has_an_eigenvalue_on_the_axis():
 
 
 def test_a_range_starting_at_the_critical_speed():
-    from railstab.analysis.critical.search import CriticalSpeedSolver
+    from railstab import CriticalSpeedSolver
 
     s = CriticalSpeedSolver("wheelset")
     vc = s.solve(1.0, 100.0, tol=1e-12).critical_speed
@@ -229,7 +229,7 @@ def test_a_range_starting_at_the_critical_speed():
 
 def test_a_failed_search_leaves_no_stale_state():
     from railstab import RequestError
-    from railstab.analysis.critical.search import CriticalSpeedSolver
+    from railstab import CriticalSpeedSolver
 
     s = CriticalSpeedSolver("cooperrider")
     for _ in range(2):

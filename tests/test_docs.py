@@ -11,7 +11,7 @@ import importlib
 import railstab
 
 
-@pytest.mark.parametrize("name", ["railstab.model.model", "railstab.analysis.modal", "railstab.analysis.critical.search"])
+@pytest.mark.parametrize("name", ["railstab.model.model", "railstab.analysis.modal", "railstab.analysis.critical.solver"])
 def test_docstring_examples(name):
     module = importlib.import_module(name)
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)

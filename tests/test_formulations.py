@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from railstab import RailstabWarning, assemble, formulate, load_model, modes
 from railstab.linear.formulation import independent_constraints, zero_multiplicity
-from railstab.analysis.modal import RESIDUAL_TOL
+from railstab.linear.stability import RESIDUAL_TOL
 
 from conftest import build, match_eigenvalues
 

@@ -133,7 +133,7 @@ def test_python_api_takes_speeds_with_units():
     assert a.speed == pytest.approx(30.0)
     assert a.least_stable.eigenvalue == pytest.approx(b.least_stable.eigenvalue)
     assert set(a.shape(1)) == set(a.coordinates)
-    from railstab.analysis.critical.search import critical_speed
+    from railstab import critical_speed
 
     assert critical_speed("wheelset", "36 km/h", "360 km/h").critical_speed == pytest.approx(90.5079, rel=1e-5)
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from railstab import load_model
-from railstab.analysis.critical.search import critical_speed
+from railstab import critical_speed
 from railstab.analysis.sensitivities import sensitivity
 from railstab.study import (grid_points, parse_sample, parse_vary, run_study, sample_points,
                             sobol_analysis)

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from railstab.analysis.critical.search import critical_speed
-from railstab.analysis.tracking import sweep
+from railstab import critical_speed
+from railstab import sweep
 
 from conftest import build
 

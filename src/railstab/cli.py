@@ -171,35 +171,15 @@ def _load(args):
 
 
 def _speed(text: str | None) -> float | None:
-    if text is None:
-        return None
-    from .units import to_si
+    from .units import parse_speed
 
-    try:
-        v = to_si(text, "speed")
-    except ModelError as exc:
-        raise RequestError(f"--speed: {exc.message}") from None
-    if not v > 0:
-        raise RequestError(f"--speed: the speed must be positive, got {text!r}")
-    return v
+    return None if text is None else parse_speed(text, "--speed")
 
 
 def _range(text: str) -> tuple[float, float]:
-    from .units import to_si
+    from .units import parse_range
 
-    parts = text.split(":")
-    if len(parts) != 2:
-        raise RequestError(f"--range: expected VMIN:VMAX, e.g. '10 km/h:300 km/h', got {text!r}")
-    out = []
-    for part in parts:
-        try:
-            out.append(to_si(part.strip(), "speed"))
-        except ModelError as exc:
-            raise RequestError(f"--range: {exc.message}") from None
-    lo, hi = out
-    if not 0 < lo < hi:
-        raise RequestError(f"--range: expected 0 < VMIN < VMAX, got {text!r}")
-    return lo, hi
+    return parse_range(text, "--range")
 
 
 def _check_plot_path(path: str | None) -> None:
@@ -233,7 +213,7 @@ def _agg():
 
 
 def _cmd_critical(args) -> int:
-    from .analysis.critical.search import critical_speed
+    from .analysis.critical import critical_speed
     from .report.tables import critical_table, to_json
 
     _check_plot_path(args.plot)
@@ -245,8 +225,12 @@ def _cmd_critical(args) -> int:
                          verify=args.verify)
     print(to_json(res.to_dict()) if args.format == "json" else critical_table(res))
     if args.plot:
+        import numpy as np
+
+        from .analysis.tracking import sweep
+
         _agg()
-        ax = res.plot()
+        ax = res.plot(sweep(model, np.linspace(lo, hi, 200), method=args.method))
         _save(ax.figure, args.plot)
     return EXIT_OK
 
@@ -302,7 +286,7 @@ def _cmd_compare(args) -> int:
 def _cmd_limit(args) -> int:
     import numpy as np
 
-    from .analysis.variants import stiff_limit
+    from .analysis.limit import stiff_limit
     from .report.tables import limit_table, to_json
     from .units import to_si
 
@@ -335,7 +319,7 @@ def _cmd_study(args) -> int:
     from .model import parse_override
     from .report.tables import study_table, to_json
     from .report.progress import ProgressBar
-    from .study.study import grid_points, parse_sample, parse_vary, run_study, sample_points, sobol_analysis
+    from .study import grid_points, parse_sample, parse_vary, run_study, sample_points, sobol_analysis
 
     _check_plot_path(args.plot)
     lo, hi = _range(args.speed_range)
@@ -365,10 +349,7 @@ def _cmd_study(args) -> int:
     finally:
         bar.close()
     if args.format == "json":
-        doc = {"model": res.model_name, "range": [lo, hi], "parameters": res.names, "summary": res.summary(),
-               "indices": res.indices, "output": args.output,
-               "points": [] if args.output else res.records}
-        print(to_json(doc))
+        print(to_json(res.to_dict(args.output)))
     else:
         print(study_table(res, args.output))
     if args.plot:

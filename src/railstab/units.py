@@ -11,7 +11,7 @@ from functools import lru_cache
 
 from .errors import ModelError
 
-__all__ = ["DIMENSIONS", "to_si", "parse_quantity"]
+__all__ = ["DIMENSIONS", "to_si", "parse_quantity", "parse_number", "parse_speed", "parse_range"]
 
 # name -> (pint dimensionality as {base: exponent}, SI unit shown in messages)
 DIMENSIONS: dict[str, tuple[dict[str, int], str]] = {
@@ -124,3 +124,60 @@ def to_si(value, dimension: str, *, source: str | None = None, key: str | None =
     if not math.isfinite(value):
         raise ModelError(f"expected a finite {dimension.replace('_', ' ')}, got {value!r}", source, key)
     return value
+
+
+def parse_number(value, what: str, dimension: str | None = None) -> float:
+    """A request's number: a float, or a string with units (converted to SI; with ``dimension``,
+    checked to have it).
+
+    Raises
+    ------
+    RequestError
+        Naming ``what`` (the option or argument) and what was expected.
+    """
+    from .errors import RequestError
+
+    if isinstance(value, str):
+        try:
+            return to_si(value.strip(), dimension or "dimensionless") if dimension else float(value)
+        except ValueError:
+            try:
+                mag, _ = parse_quantity(value.strip())
+            except ValueError as exc:
+                raise RequestError(f"{what}: expected a number (SI) or a number with units, got {value!r} "
+                                   f"({exc})") from None
+            return mag
+        except ModelError as exc:
+            raise RequestError(f"{what}: {exc.message}") from None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) and not hasattr(value, "__float__"):
+        raise RequestError(f"{what}: expected a number, got {value!r}")
+    return float(value)
+
+
+def parse_speed(value, what: str = "speed") -> float:
+    """A speed as m/s: a number (m/s) or a string with units ("100 km/h"), positive and finite.
+
+    Raises
+    ------
+    RequestError
+        Naming ``what`` (``--speed``, ``vmin``, ...) and what was expected.
+    """
+    from .errors import RequestError
+
+    v = parse_number(value, what, "speed")
+    if not (math.isfinite(v) and v > 0):
+        raise RequestError(f"{what}: the speed must be positive (a number of m/s or a speed with units), got {value!r}")
+    return v
+
+
+def parse_range(text: str, what: str = "--range") -> tuple[float, float]:
+    """``VMIN:VMAX`` (each m/s or with units) as a pair of speeds in m/s, 0 < VMIN < VMAX."""
+    from .errors import RequestError
+
+    parts = str(text).split(":")
+    if len(parts) != 2:
+        raise RequestError(f"{what}: expected VMIN:VMAX, e.g. '10 km/h:300 km/h', got {text!r}")
+    lo, hi = (parse_number(part, what, "speed") for part in parts)
+    if not (0 < lo < hi and math.isfinite(hi)):
+        raise RequestError(f"{what}: expected 0 < VMIN < VMAX, got {text!r}")
+    return lo, hi

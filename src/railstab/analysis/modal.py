@@ -1,34 +1,12 @@
 """Eigen-analysis at one speed: modes, their classification and the stability verdict.
 
-Classification of the eigenpairs (p, gamma) of the state matrix A:
-
-``spurious``
-    violates the constraints (L gamma != 0).  The projector's A has exactly
-    2 rank L of them, a defective cluster at p = 0 (L q'' = 0 makes L q linear in
-    time).  The null-space formulation has none.
-``zero``
-    a constant process (p = 0) that satisfies the constraints, e.g. a free
-    wheelset spin; excluded from the criterion as in the paper.  Their number is
-    what the null space knows: the algebraic multiplicity of 0 in the reduced
-    system (:func:`railstab.formulation.zero_multiplicity`).
-``physical``
-    every other eigenpair; these alone decide stability.
-
-Round-off perturbs the defective zero cluster to |p| of order sqrt(eps) ||A||
-and mixes physical zero modes with constraint modes inside it, so single
-eigenvectors there cannot be trusted.  The rule is therefore by count: the
-2 rank L + (physical zeros) eigenvalues of smallest modulus form the cluster;
-inside it the ones with the smallest constraint residual
-||L gamma|| / (||L|| ||gamma||) are ``zero`` and the rest ``spurious``.  Two
-checks guard the rule, each reported as a warning, never silently:
-the cluster must be separated from the physical eigenvalues (:data:`CLUSTER_GAP`)
-and every physical eigenvector must satisfy the constraints to
-:data:`RESIDUAL_TOL`.
-
-Verdict (the paper's): stable when every physical eigenvalue has Re p < 0.
-An eigenvalue with |Re p| <= :data:`NEUTRAL_TOL` |p| is neutral (round-off
-cannot tell its sign); a neutral mode makes the verdict ``marginal``, which is
-not ``stable``.
+Every eigenvalue of the method's state matrix is listed and classified as ``physical``,
+``zero`` or ``spurious`` by the rule of :mod:`railstab.linear.stability` (the cluster of
+zero and spurious eigenvalues *counted* from the matrices, never split across a complex
+pair).  Where that cluster is ambiguous (round-off mixes a very small physical eigenvalue
+into it, as with very stiff elements), the physical eigenvalues are those of the deflated
+null-space system, which has no eigenvalue to classify, and so is the verdict; the doubt is
+reported in :attr:`ModalAnalysis.notes` and as a warning.
 """
 
 from __future__ import annotations
@@ -39,32 +17,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..mechanics.assembly import assemble
 from ..errors import RailstabWarning, RequestError
+from ..linear.eigen import normalise_shape
 from ..linear.formulation import Formulation, formulate
-from .labels import coordinate_scales, dominant_coordinates, mode_labels
+from ..linear.stability import MAX_EIGENVALUE, VERDICTS, classify, verdicts
+from ..mechanics.assembly import assemble
 from ..model import Model, load_model
+from ..units import parse_speed
+from .labels import coordinate_scales, dominant_coordinates, mode_labels
 
-__all__ = [
-    "Mode",
-    "ModalAnalysis",
-    "modes",
-    "analyse",
-    "classify",
-    "normalise_shape",
-    "RESIDUAL_TOL",
-    "CLUSTER_GAP",
-    "NEUTRAL_TOL",
-]
-
-#: Largest constraint residual ||L gamma|| / (||L|| ||gamma||) accepted for a physical mode.
-RESIDUAL_TOL = 1e-5
-#: The zero cluster must be smaller in modulus than this fraction of the smallest physical eigenvalue.
-CLUSTER_GAP = 1e-2
-#: |Re p| <= NEUTRAL_TOL |p| counts as neutral (neither stable nor unstable).
-NEUTRAL_TOL = 1e-9
-#: Larger eigenvalues (1/s) mean values out of any physical range (refused, not reported).
-MAX_EIGENVALUE = 1e10
+__all__ = ["Mode", "ModalAnalysis", "modes", "analyse", "resolve_speed"]
 
 
 @dataclass
@@ -127,63 +89,6 @@ def _num(x: float):
     return None if x is None or not math.isfinite(x) else float(x)
 
 
-def normalise_shape(gamma: np.ndarray) -> np.ndarray:
-    """Scale gamma so that its largest component has modulus 1 and argument 0."""
-    k = int(np.argmax(np.abs(gamma)))
-    g = gamma[k]
-    if g == 0:
-        return gamma.astype(complex)
-    out = gamma / g
-    out[np.abs(out) < 1e-12] = 0.0
-    return out
-
-
-def classify(eigenvalues: np.ndarray, residuals: np.ndarray, spurious: int, zeros: int):
-    """Kinds of eigenpairs by the count rule of this module.
-
-    Parameters
-    ----------
-    eigenvalues : ndarray of complex
-    residuals : ndarray
-        Constraint residual of each eigenvector.
-    spurious : int
-        2 rank L for the projector, 0 for the null space.
-    zeros : int
-        Number of physical zero eigenvalues.
-
-    Returns
-    -------
-    kinds : list of str
-    notes : list of str
-        Doubts to report (cluster not separated, physical mode off the constraints).
-    """
-    m = len(eigenvalues)
-    cluster = spurious + zeros
-    if cluster > m:
-        raise RequestError("more zero and constraint modes than eigenvalues: the model is degenerate")
-    order = np.argsort(np.abs(eigenvalues), kind="stable")
-    inside, outside = order[:cluster], order[cluster:]
-    kinds = ["physical"] * m
-    by_res = inside[np.argsort(residuals[inside], kind="stable")]
-    for i in by_res[:zeros]:
-        kinds[i] = "zero"
-    for i in by_res[zeros:]:
-        kinds[i] = "spurious"
-    notes = []
-    if cluster and len(outside):
-        big = np.abs(eigenvalues[inside]).max()
-        small = np.abs(eigenvalues[outside]).min()
-        if big > CLUSTER_GAP * small:
-            notes.append(
-                f"the zero cluster (|p| up to {big:.3g} 1/s) is not well separated from the physical "
-                f"eigenvalues (smallest |p| = {small:.3g} 1/s): a physical eigenvalue is near zero")
-    if len(outside):
-        worst = residuals[outside].max()
-        if worst > RESIDUAL_TOL:
-            notes.append(f"a physical mode violates the constraints (residual {worst:.3g} > {RESIDUAL_TOL:g})")
-    return kinds, notes
-
-
 @dataclass
 class ModalAnalysis:
     """Result of an eigen-analysis at one speed.
@@ -209,6 +114,8 @@ class ModalAnalysis:
     formulation: Formulation
     modes: list[Mode]
     notes: list[str] = field(default_factory=list)
+    #: The eigenvalues of the deflated null-space system, where the verdict was taken from it.
+    reference: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def coordinates(self) -> list[str]:
@@ -238,16 +145,11 @@ class ModalAnalysis:
     @property
     def verdict(self) -> str:
         """``"unstable"`` when a physical eigenvalue has Re p > NEUTRAL_TOL |p|, else ``"marginal"``
-        when one is neutral (|Re p| <= NEUTRAL_TOL |p|), else ``"stable"``."""
-        phys = np.array([m.eigenvalue for m in self.physical])
-        if phys.size == 0:
-            return "stable"
-        band = NEUTRAL_TOL * np.abs(phys)
-        if np.any(phys.real > band):
-            return "unstable"
-        if np.any(phys.real >= -band):
-            return "marginal"
-        return "stable"
+        when one is neutral (|Re p| <= NEUTRAL_TOL |p|), else ``"stable"``
+        (:func:`railstab.linear.stability.verdicts`); taken from the deflated null-space system
+        when the cluster was ambiguous (:attr:`reference`)."""
+        phys = self.reference if self.reference is not None else np.array([m.eigenvalue for m in self.physical])
+        return VERDICTS[int(verdicts(np.asarray(phys, dtype=complex).reshape(-1)))]
 
     @property
     def least_damped(self) -> Mode | None:
@@ -360,9 +262,20 @@ def analyse(formulation: Formulation, model: Model, speed: float) -> ModalAnalys
                            f"are below {MAX_EIGENVALUE:g} 1/s)")
     gamma = formulation.coordinates_of(v)
     res = formulation.constraint_residual(gamma)
-    spurious = 2 * formulation.rank if formulation.method == "projector" else 0
-    kinds, notes = classify(w, res, spurious, formulation.physical_zeros)
-    if formulation.states - spurious - formulation.physical_zeros == 0:
+    cls = classify(w, res, formulation.spurious, formulation.physical_zeros)
+    reference = None
+    if cls.ambiguous:
+        # the count cannot separate the cluster: the deflated system, with no eigenvalue to classify, decides
+        deflated = formulation.deflate()
+        reference = deflated.eigenvalues_at(speed)
+        if deflated.cluster:   # zeros left by the deflation (semi-simple, well apart): counted out
+            from ..linear.stability import cluster_mask
+
+            inside, _ = cluster_mask(reference, deflated.cluster)
+            reference = reference[~inside]
+        cls = classify(w, res, formulation.spurious, formulation.physical_zeros, reference=reference)
+    kinds, notes = cls.kinds, list(cls.notes)
+    if formulation.states - formulation.cluster == 0:
         notes.append("the constraints leave no degree of freedom with motion: there is no physical mode")
     if formulation.zero_count_doubtful:
         notes.append("the count of zero eigenvalues is doubtful: the stiffness (or damping) matrix has a "
@@ -393,14 +306,12 @@ def analyse(formulation: Formulation, model: Model, speed: float) -> ModalAnalys
                         damping_ratio=(-p.real / mag) if mag > 0 else math.nan,
                         constraint_residual=float(res[i]), label=label, shape=shape, dominant=dom))
     return ModalAnalysis(model=model, speed=float(speed), method=formulation.method, formulation=formulation,
-                         modes=out, notes=notes)
+                         modes=out, notes=notes, reference=reference)
 
 
 def resolve_speed(speed, model: Model) -> float:
     """A speed argument as m/s: a number (m/s), a string with units ("100 km/h"), or None for
     the model's own speed (any speed, 1 m/s, for a model without wheelsets, where it does not enter)."""
-    from ..units import to_si
-
     if speed is None:
         speed = model.speed
     if speed is None:
@@ -408,17 +319,7 @@ def resolve_speed(speed, model: Model) -> float:
             return 1.0
         raise RequestError(f"{model.source}: model.speed: no speed: give one (--speed) or set model.speed "
                            "in the file")
-    if isinstance(speed, str):
-        from ..errors import ModelError
-
-        try:
-            speed = to_si(speed, "speed")
-        except ModelError as exc:
-            raise RequestError(f"speed: {exc.message}") from None
-    if isinstance(speed, bool) or not (isinstance(speed, (int, float, np.floating)) and math.isfinite(speed)
-                                       and speed > 0):
-        raise RequestError(f"the speed must be a positive number of m/s, got {speed!r}")
-    return float(speed)
+    return parse_speed(speed, "speed")
 
 
 def modes(model: Model | str, speed: float | None = None, method: str = "projector",

@@ -6,9 +6,10 @@ At the critical speed V_c the crossing eigenvalue has Re p(V_c, theta) = 0.  Dif
     dp/dtheta = w^H (dA/dtheta) v / (w^H v),     dp/dV = w^H A'(V) v / (w^H v),
 
 with v, w the right and left eigenvectors of the projector's state matrix A (whose
-coordinates q do not depend on the parameters) and dA/dtheta = dA0/dtheta + dA1/dtheta / V_c
-by central differences of the assembled matrices (relative step :data:`STEP`; A is
-smooth in every parameter).  Elasticities theta / V_c dV_c/dtheta are reported, ranked.
+coordinates q do not depend on the parameters), A'(V) = dA/dV from the formulation's family,
+and dA/dtheta at V_c by central differences of the formulated state matrices (relative step
+:data:`STEP`; A is smooth in every parameter).  Elasticities theta / V_c dV_c/dtheta are
+reported, ranked.
 """
 
 from __future__ import annotations
@@ -18,12 +19,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..mechanics.assembly import assemble
-from .critical.search import critical_speed
-from ..linear.eigen import eig_lr
 from ..errors import RailstabError, RequestError
+from ..linear.eigen import eig_lr
 from ..linear.formulation import formulate
+from ..mechanics.assembly import assemble
 from ..model import Model, load_model
+from .critical import critical_speed
 
 __all__ = ["Sensitivity", "sensitivity", "numeric_parameters", "STEP"]
 
@@ -91,9 +92,8 @@ class Sensitivity:
         return ax
 
 
-def _state(model: Model):
-    f = formulate(assemble(model), "projector")
-    return f.constant, f.inverse_speed
+def _formulation(model: Model):
+    return formulate(assemble(model), "projector")
 
 
 def sensitivity(model: Model | str, vmin, vmax, parameters=None, variant=None, overrides=()) -> Sensitivity:
@@ -113,13 +113,13 @@ def sensitivity(model: Model | str, vmin, vmax, parameters=None, variant=None, o
     if crit.critical is None:
         raise RequestError(f"no critical speed in the range ({crit.status}): nothing to differentiate")
     vc = crit.critical.speed
-    a0, a1 = _state(model)
-    w, vr, vl = eig_lr(a0 + a1 / vc)
+    form = _formulation(model)
+    w, vr, vl = eig_lr(form.state_matrix(vc))
     target = 1j * crit.critical.eigenvalue.imag
     k = int(np.argmin(np.abs(w - target)))
     v, u = vr[:, k], vl[:, k]
     den = np.vdot(u, v)
-    dpdv = np.vdot(u, (-a1 / vc ** 2) @ v) / den
+    dpdv = np.vdot(u, form.derivative(vc) @ v) / den
     values = numeric_parameters(model)
     names = list(parameters) if parameters else list(values)
     derivs, elas, skipped = {}, {}, {}
@@ -130,12 +130,12 @@ def sensitivity(model: Model | str, vmin, vmax, parameters=None, variant=None, o
         theta = values[name]
         h = STEP * abs(theta) if theta != 0 else STEP
         try:
-            plus = _state(model.with_overrides([(name, theta + h)]))
-            minus = _state(model.with_overrides([(name, theta - h)]))
+            plus = _formulation(model.with_overrides([(name, theta + h)])).state_matrix(vc)
+            minus = _formulation(model.with_overrides([(name, theta - h)])).state_matrix(vc)
         except RailstabError as exc:
             skipped[name] = str(exc)
             continue
-        da = ((plus[0] - minus[0]) + (plus[1] - minus[1]) / vc) / (2 * h)
+        da = (plus - minus) / (2 * h)
         dpdt = np.vdot(u, da @ v) / den
         d = -dpdt.real / dpdv.real
         derivs[name] = float(d)

@@ -12,7 +12,7 @@ with MAC(a, b) = |a^H b|^2 / (|a|^2 |b|^2) of the mode shapes, so a mode keeps i
 number and label through near-crossings of frequency.  Both members of a complex
 pair are tracked; the results keep the member with Im p >= 0.  A mode's label is
 that of its shape at the speed where it is least stable.  The null-space system is
-used with its structural zero eigenvalues deflated (:func:`railstab.formulation.deflate`).
+used with its structural zero eigenvalues deflated (:func:`railstab.linear.formulation.deflate`).
 """
 
 from __future__ import annotations
@@ -24,20 +24,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..mechanics.assembly import assemble
 from ..errors import RequestError
-from ..linear.formulation import deflate, formulate
-from .labels import coordinate_scales, mode_labels
+from ..linear.formulation import formulate
+from ..linear.stability import REAL_TOL, cluster_mask, is_neutral, macs
+from ..mechanics.assembly import assemble
 from ..model import Model, load_model
-from .modal import NEUTRAL_TOL
+from .labels import coordinate_scales, mode_labels
 
 __all__ = ["Sweep", "sweep", "track"]
 
 #: Speeds decomposed per NumPy call (a progress-bar step).
 CHUNK = 128
-#: |Im p| <= REAL_TOL |p| is taken as a real eigenvalue (about 1000 sqrt(eps) below: the
-#: round-off splitting of a nearly repeated real eigenvalue).
-REAL_TOL = 1e-7
 
 
 def track(eigenvalues: np.ndarray, shapes: np.ndarray) -> np.ndarray:
@@ -63,9 +60,8 @@ def track(eigenvalues: np.ndarray, shapes: np.ndarray) -> np.ndarray:
     order[0] = np.arange(m)
     if k == 1 or m == 0:
         return order
-    norms = np.linalg.norm(shapes, axis=1)                               # (k, m)
-    unit = shapes / np.where(norms > 0, norms, 1.0)[:, None, :]
-    mac = np.abs(np.matmul(unit[:-1].conj().transpose(0, 2, 1), unit[1:])) ** 2   # (k-1, m, m)
+    cols = np.swapaxes(shapes, 1, 2)                                      # (k, m, n)
+    mac = macs(cols[:-1, :, None, :], cols[1:, None, :, :])              # (k-1, m, m)
     p, q = eigenvalues[:-1, :, None], eigenvalues[1:, None, :]
     scale = np.maximum(np.abs(p), np.abs(q))
     dist = np.abs(p - q) / np.where(scale > 0, scale, 1.0)
@@ -101,6 +97,8 @@ class Sweep:
     eigenvalues: np.ndarray
     labels: list[str]
     shapes: np.ndarray = field(repr=False, default=None)
+    #: Doubts about the classification of the eigenvalues.
+    notes: list[str] = field(default_factory=list)
 
     @property
     def frequency_hz(self) -> np.ndarray:
@@ -122,10 +120,10 @@ class Sweep:
         re = self.eigenvalues.real
         for j in range(re.shape[1]):
             r = re[:, j]
-            band = NEUTRAL_TOL * np.abs(self.eigenvalues[:, j])
+            neutral = is_neutral(self.eigenvalues[:, j])
             for s in range(len(r) - 1):
                 a, b = r[s], r[s + 1]
-                if not (np.isfinite(a) and np.isfinite(b)) or abs(a) <= band[s] or abs(b) <= band[s + 1]:
+                if not (np.isfinite(a) and np.isfinite(b)) or neutral[s] or neutral[s + 1]:
                     continue   # an undamped mode whose Re p is round-off makes no crossing
                 if (a < 0) != (b < 0):
                     t = a / (a - b)
@@ -294,20 +292,23 @@ def sweep(model: Model | str, speeds, method: str = "nullspace", variant: str | 
         raise RequestError("the speeds of a sweep must increase")
     form = formulate(assemble(model), method)
     if method == "nullspace":
-        form = deflate(form)
-    cluster = form.spurious + form.physical_zeros
+        form = form.deflate()      # no eigenvalue to classify
+    family, cluster = form.family, form.cluster
     n_phys = form.states - cluster
     evs = np.empty((v.size, n_phys), dtype=complex)
     shapes = np.empty((v.size, form.matrices.n, n_phys), dtype=complex)
+    ambiguous = np.zeros(v.size, dtype=bool)
     for start in range(0, v.size, CHUNK):
         sl = slice(start, min(start + CHUNK, v.size))
         w, vec = np.linalg.eig(form.state_matrices(v[sl]))
+        inside, ambiguous[sl] = cluster_mask(w, cluster, exact=True)
+        order = np.argsort(inside, axis=-1, kind="stable")[:, :n_phys]      # the physical ones, in LAPACK order
+        w = np.take_along_axis(w, order, axis=-1)
+        vec = np.take_along_axis(vec, order[:, None, :], axis=-1)
+        shapes[sl] = family.shapes(vec, w, v[sl], np.zeros(sl.stop - sl.start, dtype=int))
         # a nearly repeated real eigenvalue comes out of LAPACK as two reals or as a pair with a
         # round-off imaginary part, at random: call such imaginary parts zero so tracks keep their modes
-        w = np.where(np.abs(w.imag) <= REAL_TOL * np.abs(w), w.real + 0j, w)
-        order = np.argsort(np.abs(w), axis=-1, kind="stable")[:, cluster:]
-        evs[sl] = np.take_along_axis(w, order, axis=-1)
-        shapes[sl] = form.shapes_of(np.take_along_axis(vec, order[:, None, :], axis=-1))
+        evs[sl] = np.where(np.abs(w.imag) <= REAL_TOL * np.abs(w), w.real + 0j, w)
         if progress is not None:
             progress(sl.stop, v.size)
     order = track(evs, shapes)
@@ -326,4 +327,8 @@ def sweep(model: Model | str, speeds, method: str = "nullspace", variant: str | 
     at = [int(np.nanargmax(evs[:, j].real)) for j in range(evs.shape[1])]   # where each mode is least stable
     labels = mode_labels(model, np.array([shapes[s, :, j] for j, s in enumerate(at)]).reshape(len(at), -1),
                          scales) if at else []
-    return Sweep(model=model, method=method, speeds=v, eigenvalues=evs, labels=labels, shapes=shapes)
+    notes = []
+    if ambiguous.any():
+        notes.append(f"the counted zero cluster was ambiguous at {int(ambiguous.sum())} of {v.size} speeds (a physical "
+                     "eigenvalue near zero): use the null-space method, which has no eigenvalue to classify")
+    return Sweep(model=model, method=method, speeds=v, eigenvalues=evs, labels=labels, shapes=shapes, notes=notes)

@@ -1,9 +1,16 @@
-"""Eigen-decompositions of A(V) with the pieces the analyses need.
+"""Eigen-decompositions of state matrices with the pieces the analyses need.
 
-* :func:`eig_lr` — eigenvalues with right and left eigenvectors (one LAPACK dgeev),
-  for the analytic eigenvalue derivative
-  dp/dV = w^H A'(V) v / (w^H v),   A'(V) = -A1 / V^2   (A = A0 + A1 / V).
-* :func:`eigenvalue_derivatives` — that formula for every eigenvalue at once.
+* :func:`eig_lr` -- eigenvalues with right and left eigenvectors of one real matrix (one
+  LAPACK ``dgeev``);
+* :func:`eig_stack` and :func:`eigvals_stack` -- the same for a stack of matrices, one
+  ``dgeev`` per matrix: the single system and a stack of many give bit-identical results
+  per matrix, whatever the stack;
+* :func:`eigenvalue_derivatives` -- the analytic derivative of simple eigenvalues
+
+      dp/dV = w^H A'(V) v / (w^H v)
+
+  with A'(V) = dA/dV from the family of state matrices
+  (:class:`railstab.linear.formulation.InverseSpeedFamily`).
 """
 
 from __future__ import annotations
@@ -11,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import lapack
 
-__all__ = ["eig_lr", "pick_eigenvectors", "eigenvalue_derivatives"]
+__all__ = ["eig_lr", "pick_eigenvectors", "eig_stack", "eigvals_stack", "eigenvalue_derivatives", "normalise_shape"]
 
 
 def pick_eigenvectors(wi: np.ndarray, v: np.ndarray, columns: np.ndarray) -> np.ndarray:
@@ -28,6 +35,23 @@ def pick_eigenvectors(wi: np.ndarray, v: np.ndarray, columns: np.ndarray) -> np.
     if neg.any():
         out[:, neg] = v[:, cols[neg] - 1] - 1j * v[:, cols[neg]]
     return out
+
+
+def _complex_vectors(wi: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Every complex eigenvector of a stack (K, S, S) from LAPACK's real storage (wi: (K, S))."""
+    out = v.astype(complex)
+    if not np.any(wi):
+        return out
+    nxt = np.empty_like(v)
+    nxt[..., :-1] = v[..., 1:]
+    nxt[..., -1] = 0.0
+    prv = np.empty_like(v)
+    prv[..., 1:] = v[..., :-1]
+    prv[..., 0] = 0.0
+    pos = (wi > 0)[:, None, :]
+    neg = (wi < 0)[:, None, :]
+    out = np.where(pos, v + 1j * nxt, out)
+    return np.where(neg, prv - 1j * v, out)
 
 
 def eig_lr(a: np.ndarray, raw: bool = False):
@@ -50,10 +74,68 @@ def eig_lr(a: np.ndarray, raw: bool = False):
     return wr + 1j * wi, pick_eigenvectors(wi, vr, every), pick_eigenvectors(wi, vl, every)
 
 
-def eigenvalue_derivatives(inverse_speed: np.ndarray, speed: float, w, vr, vl) -> np.ndarray:
-    """dp/dV of every eigenvalue of A(V) = A0 + A1 / V (simple eigenvalues), 1/s per m/s."""
-    da = -inverse_speed / (speed * speed)
-    num = np.einsum("ij,ij->j", vl.conj(), da @ vr)
-    den = np.einsum("ij,ij->j", vl.conj(), vr)
+def eig_stack(a: np.ndarray, left: bool = True):
+    """Eigenvalues and right (and left) eigenvectors of each matrix of a stack (K, S, S).
+
+    One ``dgeev`` per matrix.  A matrix whose QR iteration fails gets NaN.
+
+    Returns
+    -------
+    w : ndarray (K, S) complex
+    vr : ndarray (K, S, S) complex
+    vl : ndarray (K, S, S) complex, or None without ``left``
+    """
+    k, s = a.shape[0], a.shape[-1]
+    wr = np.empty((k, s))
+    wi = np.empty((k, s))
+    vr = np.empty((k, s, s))
+    vl = np.empty((k, s, s)) if left else None
+    for i in range(k):
+        r, im, lv, rv, info = lapack.dgeev(a[i], compute_vl=int(left), compute_vr=1)
+        if info != 0:  # pragma: no cover - QR did not converge
+            r = im = np.full(s, np.nan)
+            rv = lv = np.full((s, s), np.nan)
+        wr[i], wi[i], vr[i] = r, im, rv
+        if left:
+            vl[i] = lv
+    return wr + 1j * wi, _complex_vectors(wi, vr), (_complex_vectors(wi, vl) if left else None)
+
+
+def eigvals_stack(a: np.ndarray) -> np.ndarray:
+    """Eigenvalues of each matrix of a stack (K, S, S), one ``dgeev`` without vectors per matrix."""
+    k, s = a.shape[0], a.shape[-1]
+    out = np.empty((k, s), dtype=complex)
+    for i in range(k):
+        wr, wi, _, _, info = lapack.dgeev(a[i], compute_vl=0, compute_vr=0)
+        out[i] = wr + 1j * wi if info == 0 else np.nan
+    return out
+
+
+def eigenvalue_derivatives(derivative: np.ndarray, w, vr, vl) -> np.ndarray:
+    """dp/dV = w^H A'(V) v / (w^H v) of every eigenvalue (simple eigenvalues), 1/s per m/s.
+
+    Parameters
+    ----------
+    derivative : ndarray (..., S, S)
+        A'(V) = dA/dV at the speed of the decomposition.
+    w : ndarray (..., S)
+        Eigenvalues (unused; for the signature's symmetry with the decompositions).
+    vr, vl : ndarray (..., S, S)
+        Right and left eigenvectors (columns).
+    """
+    num = np.sum(vl.conj() * (derivative @ vr), axis=-2)
+    den = np.sum(vl.conj() * vr, axis=-2)
     with np.errstate(divide="ignore", invalid="ignore"):
         return num / den
+
+
+def normalise_shape(gamma: np.ndarray) -> np.ndarray:
+    """Scale a mode shape gamma so that its largest component has modulus 1 and argument 0
+    (the paper's Table 3); components below 1e-12 of it are set to 0."""
+    k = int(np.argmax(np.abs(gamma)))
+    g = gamma[k]
+    if g == 0:
+        return gamma.astype(complex)
+    out = gamma / g
+    out[np.abs(out) < 1e-12] = 0.0
+    return out

@@ -1,4 +1,4 @@
-"""Formulations: from the matrices of the equations of motion to a state matrix A(V).
+"""Formulations: from the matrices of the equations of motion to a family of state matrices A(V).
 
 Two formulations that must give the same physical spectrum:
 
@@ -15,12 +15,22 @@ Two formulations that must give the same physical spectrum:
     q = N z with N an orthonormal basis of ker L (SVD), and the reduced system
     N^T M N z'' + N^T (B + F) N z' + N^T (C + K) N z = 0 of 2 (n - rank L) states.
 
-Both split A(V) = A0 + A1 / V once, so that forming A at another speed is one
-scaled matrix addition.
+and the **deflated** null-space system (:func:`deflate`), with every structural zero
+eigenvalue removed exactly (:func:`zero_structure`): the verdict's formulation, with no
+eigenvalue to classify.
 
-Redundant constraints (rank L below its row count) are detected with a
-relative tolerance (:data:`RANK_TOL`, on rows scaled to unit length), named, and
-dropped with a :class:`~railstab.errors.RailstabWarning`.
+How A depends on the speed is the family's (:class:`InverseSpeedFamily`: the linear creep
+forces give A(V) = A0 + A1 / V); the analyses ask a family for ``state_matrices(V)`` and
+``derivatives(V)`` (dA/dV) only, so another family (a contact law with speed-dependent
+coefficients, a linearization about a non-trivial state) plugs in without touching them.
+
+Everything below the single-system :func:`formulate` works on stacks of systems
+(``(P, k, k)`` arrays): a design study formulates thousands of points with the same
+functions, stacked LAPACK calls, and the single system is a stack of one.
+
+Redundant constraints (rank L below its row count) are detected with a relative tolerance
+(:data:`RANK_TOL`, on rows scaled to unit length), named, and dropped with a
+:class:`~railstab.errors.RailstabWarning`.
 """
 
 from __future__ import annotations
@@ -30,20 +40,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
-from scipy.linalg import lapack
 
-from ..mechanics.assembly import SystemMatrices
 from ..errors import RailstabWarning, RequestError
+from .eigen import eigvals_stack
 
 __all__ = [
-    "Formulation",
-    "deflate",
-    "zero_structure",
-    "formulate",
-    "independent_constraints",
-    "zero_multiplicity",
-    "RANK_TOL",
-    "METHODS",
+    "Formulation", "InverseSpeedFamily", "ShapeMap", "ZeroStructure", "DeflatedGroup", "formulate", "deflate",
+    "deflate_stack", "zero_structure", "reduce_stack", "independent_constraints", "split_constraints",
+    "null_basis", "zero_multiplicity", "check_speeds", "RANK_TOL", "ZERO_RANK_TOL", "ZERO_DOUBT", "METHODS",
+    "MIN_SPEED", "MAX_SPEED",
 ]
 
 #: Relative tolerance of the rank decision on L: a row (scaled to unit length) is
@@ -66,6 +71,140 @@ METHODS = ("projector", "nullspace")
 MIN_SPEED, MAX_SPEED = 1e-6, 1e5
 
 
+def check_speeds(speeds) -> np.ndarray:
+    """Speeds as a float array (m/s), each within MIN_SPEED to MAX_SPEED.
+
+    Raises
+    ------
+    RequestError
+        For a speed outside that range.
+    """
+    v = np.asarray(speeds, dtype=float).reshape(-1)
+    if not np.all((v >= MIN_SPEED) & (v <= MAX_SPEED)):
+        bad = v[~((v >= MIN_SPEED) & (v <= MAX_SPEED))][0]
+        raise RequestError(f"the speed must be between {MIN_SPEED:g} and {MAX_SPEED:g} m/s, got {bad!r}")
+    return v
+
+
+# ----------------------------------------------------------------------------- families of A(V)
+class ShapeMap:
+    """How the eigenvectors of a family's state matrices give mode shapes in the coordinates q.
+
+    A shape is a part of the eigenvector (rows ``start:stop``) mapped by an optional velocity
+    basis Z1 (deflated free motions: plus Z0 (R0 + R1 / V) x / p for the removed velocity
+    components) and by the null-space basis N (shared, or one per system).
+    """
+
+    def __init__(self, start: int, stop: int, basis=None, velocity=None, free=None, feedback=None):
+        self.start, self.stop = start, stop
+        self.basis, self.velocity, self.free, self.feedback = basis, velocity, free, feedback
+
+    def take(self, systems) -> "ShapeMap":
+        def per(x):
+            return x if x is None or x.ndim == 2 else x[systems]
+        fb = None if self.feedback is None else tuple(f[systems] for f in self.feedback)
+        return ShapeMap(self.start, self.stop, per(self.basis), None if self.velocity is None else
+                        self.velocity[systems], None if self.free is None else self.free[systems], fb)
+
+    def __call__(self, vectors, eigenvalues, speeds, systems) -> np.ndarray:
+        """Shapes (K, n, m) of eigenvectors (K, S, m) of systems ``systems`` (K,) at ``speeds`` (K,)."""
+        z = vectors[:, self.start:self.stop, :]
+        if self.velocity is not None:
+            z = self.velocity[systems] @ z
+            if self.free is not None:
+                r0, r1 = self.feedback
+                rows = r0[systems] + r1[systems] * (1.0 / np.asarray(speeds, dtype=float))[:, None, None]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    x0 = (rows @ vectors) / np.asarray(eigenvalues)[:, None, :]
+                z = z + self.free[systems] @ np.nan_to_num(x0)
+        if self.basis is None:
+            return z
+        if self.basis.ndim == 2:
+            return self.basis @ z
+        return self.basis[systems] @ z
+
+
+class InverseSpeedFamily:
+    """The state matrices A_i(V) = A0_i + A1_i / V of a stack of systems (linear creep: F = F1 / V).
+
+    Parameters
+    ----------
+    constant, inverse_speed : ndarray (P, S, S) (or (S, S) for one system)
+        A0 and A1.
+    cluster : int
+        Eigenvalues of every A_i(V) that are zero or spurious, counted (the same for each system).
+    shapes : ShapeMap, optional
+        How eigenvectors give mode shapes in q.
+
+    Notes
+    -----
+    The interface of a family, which the analyses use and nothing else: ``systems``,
+    ``states``, ``cluster``, ``state_matrices(speeds, systems)``, ``derivatives(speeds,
+    systems)`` (dA/dV), ``shapes(vectors, eigenvalues, speeds, systems)`` and ``take(systems)``.
+    """
+
+    def __init__(self, constant, inverse_speed, cluster: int = 0, shapes: ShapeMap | None = None):
+        a0 = np.asarray(constant, dtype=float)
+        a1 = np.asarray(inverse_speed, dtype=float)
+        self.constant = a0[None] if a0.ndim == 2 else a0
+        self.inverse_speed = a1[None] if a1.ndim == 2 else a1
+        self.cluster = int(cluster)
+        self.shape_map = shapes
+
+    @property
+    def systems(self) -> int:
+        return self.constant.shape[0]
+
+    @property
+    def states(self) -> int:
+        return self.constant.shape[-1]
+
+    def _rows(self, systems, speeds):
+        v = np.asarray(speeds, dtype=float).reshape(-1)
+        idx = np.zeros(v.size, dtype=int) if systems is None else np.asarray(systems, dtype=int).reshape(-1)
+        if idx.size == 1 and v.size > 1:
+            idx = np.full(v.size, int(idx[0]))
+        return idx, v
+
+    def state_matrices(self, speeds, systems=None) -> np.ndarray:
+        """A of system ``systems[i]`` at ``speeds[i]`` (m/s), shape (K, S, S) (default: system 0)."""
+        idx, v = self._rows(systems, speeds)
+        return self.constant[idx] + self.inverse_speed[idx] * (1.0 / v)[:, None, None]
+
+    def derivatives(self, speeds, systems=None) -> np.ndarray:
+        """dA/dV = -A1 / V^2 of system ``systems[i]`` at ``speeds[i]``, shape (K, S, S)."""
+        idx, v = self._rows(systems, speeds)
+        return self.inverse_speed[idx] * (-1.0 / (v * v))[:, None, None]
+
+    def shapes(self, vectors, eigenvalues, speeds, systems=None) -> np.ndarray:
+        """Mode shapes in q (K, n, m), up to scale, of eigenvectors (K, S, m)."""
+        idx, v = self._rows(systems, speeds)
+        if self.shape_map is None:
+            return vectors
+        return self.shape_map(vectors, eigenvalues, v, idx)
+
+    def take(self, systems) -> "InverseSpeedFamily":
+        """The family of the systems ``systems`` only."""
+        idx = np.asarray(systems, dtype=int)
+        return InverseSpeedFamily(self.constant[idx], self.inverse_speed[idx], self.cluster,
+                                  None if self.shape_map is None else self.shape_map.take(idx))
+
+
+def _state_blocks(x0, x1, gm, rows=None):
+    """A0, A1 (stacked) of the second-order state space [[X0 + X1 / V, G], [R, 0]] (R = I by default)."""
+    p, k = x0.shape[0], x0.shape[1]
+    pos = gm.shape[2]
+    size = k + pos
+    a0 = np.zeros((p, size, size))
+    a1 = np.zeros((p, size, size))
+    a0[:, :k, :k] = x0
+    a0[:, :k, k:] = gm
+    a0[:, k:, :k] = np.eye(k) if rows is None else rows
+    a1[:, :k, :k] = x1
+    return a0, a1
+
+
+# ----------------------------------------------------------------------------- constraints
 def independent_constraints(constraints: np.ndarray, names: list[str], tol: float = RANK_TOL):
     """Split the rows of L into independent ones and dependent (redundant) ones.
 
@@ -103,6 +242,32 @@ def independent_constraints(constraints: np.ndarray, names: list[str], tol: floa
     return (np.array(kept) if kept else np.zeros((0, n))), kept_names, dropped
 
 
+def split_constraints(constraints: np.ndarray, names: list[str], warn: bool = True):
+    """:func:`independent_constraints`, with a :class:`RailstabWarning` naming dropped rows."""
+    kept, kept_names, dropped = independent_constraints(constraints, names)
+    if dropped and warn:
+        warnings.warn(
+            f"redundant constraints: rank L = {kept.shape[0]} < {constraints.shape[0]} rows; "
+            f"dropped the dependent row(s) {', '.join(dropped)}",
+            RailstabWarning, stacklevel=3)
+    return kept, kept_names, dropped
+
+
+def null_basis(kept: np.ndarray, n: int) -> np.ndarray:
+    """An orthonormal basis N (n, n - r) of ker L from its r independent rows (SVD)."""
+    if kept.shape[0] == 0:
+        return np.eye(n)
+    _, _, vh = np.linalg.svd(kept)
+    return vh[kept.shape[0]:].T.copy()
+
+
+def reduce_stack(basis: np.ndarray, matrices: np.ndarray) -> np.ndarray:
+    """N^T X N of each matrix of a stack (P, n, n); N (n, k) shared or (P, n, k) per system."""
+    nt = np.swapaxes(basis, -1, -2)
+    return nt @ matrices @ basis
+
+
+# ----------------------------------------------------------------------------- zero eigenvalues
 def zero_multiplicity(a: np.ndarray, tol: float = ZERO_RANK_TOL) -> int:
     """Algebraic multiplicity of the eigenvalue 0 of a matrix, from the dimensions of ker a^j.
 
@@ -127,9 +292,52 @@ def zero_multiplicity(a: np.ndarray, tol: float = ZERO_RANK_TOL) -> int:
         z = null
 
 
-def zero_structure(mass, damping, creep, stiffness, tol: float = ZERO_RANK_TOL,
-                   speeds=(1.0, 100.0)) -> tuple[int, np.ndarray, bool]:
-    """Number of zero eigenvalues of M p^2 + (B + F1/V) p + K, and an orthonormal basis of ker K.
+def _scaled(x, lower):
+    """L^-1 x L^-T of each matrix of a stack (M = L L^T), by two solves."""
+    return np.linalg.solve(lower, np.swapaxes(np.linalg.solve(lower, x), -1, -2)).swapaxes(-1, -2)
+
+
+def _norms(x):
+    return np.linalg.norm(x, 2, axis=(-2, -1)) if x.shape[-1] else np.zeros(x.shape[:-2])
+
+
+@dataclass
+class ZeroStructure:
+    """The zero eigenvalues of M p^2 + (B + F1 / V) p + K for each system of a stack.
+
+    Attributes
+    ----------
+    null : ndarray of int (P,)
+        d = dim ker K.
+    chains : ndarray of int (P,)
+        d - rank T: zeros beyond ker K (Jordan chains of length 2, a free motion without damping).
+    free : ndarray of int (P,)
+        f: free motions, directions of ker K on which B and F1 vanish too (f <= chains); each is
+        an eigenvector of the state matrix at p = 0 for every speed, removed exactly by deflation.
+    doubtful : ndarray of bool (P,)
+        A rank decision was close to its tolerance.
+    valid : ndarray of bool (P,)
+        The mass matrix is positive definite.
+    """
+
+    null: np.ndarray
+    chains: np.ndarray
+    free: np.ndarray
+    doubtful: np.ndarray
+    valid: np.ndarray
+    lower: np.ndarray = field(repr=False)      # Cholesky factors of M
+    nullvecs: list = field(repr=False)          # per system: scaled right null vectors U0 (k, d)
+    freevecs: list = field(repr=False)          # per system: coefficients c (d, f) of the free motions in U0
+
+    @property
+    def zeros(self) -> np.ndarray:
+        """Algebraic multiplicity of p = 0: d + (d - rank T)."""
+        return self.null + self.chains
+
+
+def zero_structure(mass, damping, creep, stiffness, tol: float = ZERO_RANK_TOL, speeds=(1.0, 100.0),
+                   valid=None) -> ZeroStructure:
+    """The zero eigenvalues of M p^2 + (B + F1/V) p + K, for a stack of systems (P, k, k).
 
     With the mass-scaled matrices K~ = L^-1 K L^-T, D~ = L^-1 D L^-T (M = L L^T):
     d = dim ker K~ (SVD, singular values <= ``tol`` times the largest), and with U0, W0
@@ -141,76 +349,237 @@ def zero_structure(mass, damping, creep, stiffness, tol: float = ZERO_RANK_TOL,
         zeros = d + dim ker T,
 
     with the rank of T decided relative to ||D~|| and taken as the largest over
-    ``speeds`` (its generic rank; T depends on V through F1/V).  Chains longer than
-    two (a singular second-level block) are not counted; they do not occur in
-    mechanical systems with a positive definite mass matrix.  The count uses only
-    stiffness-scale and damping-scale rank decisions, so a small physical eigenvalue
-    (a weak negative stiffness, say) is not mistaken for a zero.
+    ``speeds`` (its generic rank; T depends on V through F1/V).  The free motions are the
+    directions on which K~, B~ and F1~ all vanish: the null space of the stacked
+    [K~ / ||K~||; B~ / ||B~||; F1~ / ||F1~||] (SVD, ``tol``), whose velocity is an eigenvector
+    at p = 0 for every speed; U0 is taken to contain them exactly.  Chains longer than two
+    are not counted; they do not occur in mechanical systems with a positive definite mass
+    matrix.  The count uses only stiffness-scale and damping-scale rank decisions, so a small
+    physical eigenvalue (a weak negative stiffness, say) is not mistaken for a zero.
     """
-    k = mass.shape[0]
+    mass, damping, creep, stiffness = (np.asarray(x, dtype=float) for x in (mass, damping, creep, stiffness))
+    p, k = mass.shape[0], mass.shape[-1]
+    ok = np.ones(p, dtype=bool) if valid is None else np.asarray(valid, dtype=bool).copy()
+    eye = np.eye(k)
+    safe = np.where(ok[:, None, None], mass, eye)
+    try:
+        lower = np.linalg.cholesky(safe)
+    except np.linalg.LinAlgError:
+        for i in np.flatnonzero(ok):    # find the mass matrices that are not positive definite (rare)
+            try:
+                np.linalg.cholesky(mass[i])
+            except np.linalg.LinAlgError:
+                ok[i] = False
+        safe = np.where(ok[:, None, None], mass, eye)
+        lower = np.linalg.cholesky(safe)
+    zero = np.zeros(p, dtype=int)
+    out = ZeroStructure(zero.copy(), zero.copy(), zero.copy(), np.zeros(p, dtype=bool), ok, lower,
+                        [None] * p, [None] * p)
     if k == 0:
-        return 0, np.zeros((0, 0)), False
-    lm = np.linalg.cholesky(mass)
-
-    def scaled(x):   # L^-1 x L^-T by two solves (numpy's: less call overhead for these small matrices)
-        return np.linalg.solve(lm, np.linalg.solve(lm, x).T).T
-
-    kt = scaled(stiffness)
+        return out
+    sub = ok[:, None, None]
+    kt = _scaled(np.where(sub, stiffness, 0.0), lower)
     u, sv, vh = np.linalg.svd(kt)
-    smax = sv[0] if sv.size else 0.0
-    null = sv <= tol * smax if smax > 0 else np.ones(k, dtype=bool)
-    doubt = bool(np.any((sv > tol * smax) & (sv <= ZERO_DOUBT * tol * smax)))
-    d = int(null.sum())
-    if d == 0:
-        return 0, np.zeros((k, 0)), doubt
-    u0 = vh[null].conj().T        # right null vectors of K~
-    w0 = u[:, null]               # left null vectors of K~
-    rank_t = 0
-    for v in speeds:
-        dt = scaled(damping + creep / v)
-        t = w0.conj().T @ dt @ u0
-        scale = np.linalg.norm(dt, 2)
-        if scale > 0:
-            st = np.linalg.svd(t, compute_uv=False)
-            rank_t = max(rank_t, int(np.sum(st > tol * scale)))
-            doubt |= bool(np.any((st > tol * scale) & (st <= ZERO_DOUBT * tol * scale)))
-    # ker K in the unscaled coordinates: K (L^-T u0) = 0, orthonormalised
-    ker_k, _ = np.linalg.qr(np.linalg.solve(lm.T, u0))
-    return d + (d - rank_t), ker_k, doubt
+    smax = sv[:, 0]
+    thresh = (tol * smax)[:, None]
+    null = np.where(smax[:, None] > 0, sv <= thresh, True)
+    out.doubtful |= np.any((sv > thresh) & (sv <= ZERO_DOUBT * thresh), axis=1)
+    out.null[:] = null.sum(axis=1)
+    bt = _scaled(np.where(sub, damping, 0.0), lower)
+    ft = _scaled(np.where(sub, creep, 0.0), lower)
+    for d in np.unique(out.null[ok]):
+        sel = np.flatnonzero(ok & (out.null == d))
+        if d == 0:
+            continue
+        # free motions: the common null space of K~, B~ and F1~, each relative to its own scale
+        blocks = []
+        for x in (kt[sel], bt[sel], ft[sel]):
+            s = _norms(x)
+            blocks.append(x / np.where(s > 0, s, 1.0)[:, None, None])
+        _, ss, vs = np.linalg.svd(np.concatenate(blocks, axis=1))
+        free = ss <= tol
+        out.doubtful[sel] |= np.any((ss > tol) & (ss <= ZERO_DOUBT * tol), axis=1)
+        f = np.minimum(free.sum(axis=1), d)
+        u0 = np.swapaxes(vh[sel, k - d:, :], 1, 2).copy()    # right null vectors of K~ (scaled)
+        for t, i in enumerate(sel):
+            if f[t]:
+                z = vs[t, k - f[t]:, :].T                   # the free motions, then the rest of ker K~
+                rest = u0[t] - z @ (z.T @ u0[t])
+                q, r, _ = sla.qr(rest, pivoting=True)
+                u0[t] = np.hstack([z, q[:, :d - f[t]]])
+        w0 = u[sel, :, k - d:]                                # left null vectors
+        rank_t = np.zeros(sel.size, dtype=int)
+        for v in speeds:
+            dt = bt[sel] + ft[sel] / v
+            tm = np.swapaxes(w0, 1, 2) @ dt @ u0
+            scale = _norms(dt)
+            st = np.linalg.svd(tm, compute_uv=False)
+            big = st > (tol * scale)[:, None]
+            rank_t = np.maximum(rank_t, np.where(scale > 0, big.sum(axis=1), 0))
+            out.doubtful[sel] |= np.any(big & (st <= (ZERO_DOUBT * tol * scale)[:, None]), axis=1)
+        out.chains[sel] = d - rank_t
+        over = f > out.chains[sel]
+        out.doubtful[sel] |= over
+        f = np.minimum(f, out.chains[sel])
+        out.free[sel] = f
+        for t, i in enumerate(sel):
+            out.nullvecs[i] = u0[t]
+            out.freevecs[i] = np.eye(d)[:, :f[t]]            # the first f columns of U0
+    return out
 
 
+# ----------------------------------------------------------------------------- deflation
+@dataclass
+class DeflatedGroup:
+    """The deflated null-space systems of a stack that share one zero structure.
+
+    Attributes
+    ----------
+    systems : ndarray of int
+        Their positions in the stack given to :func:`deflate_stack`.
+    family : InverseSpeedFamily
+        A0, A1 of 2k - d - f states; ``family.cluster`` zeros are left (d - rank T - f, usually 0).
+    removed : int
+        Zero eigenvalues removed by construction (d + f).
+    doubtful : ndarray of bool
+        A rank decision of the zero count was close to its tolerance.
+    """
+
+    systems: np.ndarray
+    family: InverseSpeedFamily
+    removed: int
+    doubtful: np.ndarray
+
+
+def _orthonormal_complement(x, k):
+    """Orthonormal bases (G, k, k - c) of the complements of the orthonormal columns x (G, k, c)."""
+    g, c = x.shape[0], x.shape[2]
+    q, _ = np.linalg.qr(np.concatenate([x, np.broadcast_to(np.eye(k), (g, k, k))], axis=2))
+    return q[:, :, c:k]
+
+
+def deflate_stack(mass, damping, creep, stiffness, basis=None, valid=None, structure=None) -> list[DeflatedGroup]:
+    """Deflated null-space state matrices of a stack of reduced systems, grouped by zero structure.
+
+    With G = -M^-1 K the position block of the second-order state matrix and W1 an
+    orthonormal basis of the complement of ker K, the position states along ker K feed
+    nothing back; dropping them leaves
+
+        A' = [[-M^-1 D, G W1], [W1^T, 0]]      (2k - d states)
+
+    whose eigenvalues are those of A minus d zeros.  A free motion u (ker K, B u = 0, F1 u = 0)
+    makes (u, 0) an eigenvector of A' at p = 0 for every speed; with Z0 an orthonormal basis
+    of the free motions and Z1 of its complement, the similarity diag([Z0 Z1], I) makes A'
+    block triangular, and
+
+        A'' = [[Z1^T (-M^-1 D) Z1, Z1^T G W1], [W1^T Z1, 0]]      (2k - d - f states)
+
+    keeps every other eigenvalue.  Eigenvectors keep the velocity part z' = p N^T gamma (the
+    removed components Z0^T z' follow from the dropped row), so mode shapes are taken from it.
+
+    Parameters
+    ----------
+    mass, damping, creep, stiffness : ndarray (P, k, k)
+        Reduced M_r, B_r, F1_r and C_r + K_r.
+    basis : ndarray (n, k) or (P, n, k), optional
+        The null-space basis N (for mode shapes in q).
+    valid : ndarray of bool (P,), optional
+    structure : ZeroStructure, optional
+        Of these systems, when already computed.
+
+    Returns
+    -------
+    list of DeflatedGroup
+        One per distinct (d, f, zeros) among the valid systems, largest group first.
+    """
+    mass, damping, creep, stiffness = (np.asarray(x, dtype=float) for x in (mass, damping, creep, stiffness))
+    zs = structure if structure is not None else zero_structure(mass, damping, creep, stiffness, valid=valid)
+    k = mass.shape[-1]
+    keys = np.stack([zs.null, zs.free, zs.chains], axis=1)
+    groups = []
+    ok = zs.valid
+    if not ok.any():
+        return groups
+    found, counts = np.unique(keys[ok], axis=0, return_counts=True)
+    for (d, f, chains) in found[np.argsort(-counts, kind="stable")].tolist():
+        sel = np.flatnonzero(ok & (zs.null == d) & (zs.free == f) & (zs.chains == chains))
+        groups.append(_deflate_group(sel, mass[sel], damping[sel], creep[sel], stiffness[sel], zs, d, f,
+                                     chains, basis, k))
+    return groups
+
+
+def _deflate_group(sel, mass, damping, creep, stiffness, zs, d, f, chains, basis, k) -> DeflatedGroup:
+    g = sel.size
+    sol = np.linalg.solve(mass, np.concatenate([damping, creep, stiffness], axis=2))
+    x0, x1, gm = -sol[:, :, :k], -sol[:, :, k:2 * k], -sol[:, :, 2 * k:]
+    lower_t = np.swapaxes(zs.lower[sel], 1, 2)
+    rows = None
+    if d:
+        u0 = np.stack([zs.nullvecs[i] for i in sel])
+        ker, _ = np.linalg.qr(np.linalg.solve(lower_t, u0))       # ker K in the unscaled coordinates
+        w1 = _orthonormal_complement(ker, k)
+        gm = gm @ w1
+        rows = np.swapaxes(w1, 1, 2)
+    velocity = free = feedback = None
+    if f:
+        c = np.stack([zs.freevecs[i] for i in sel])
+        z0, _ = np.linalg.qr(np.linalg.solve(lower_t, u0 @ c))   # free motions, unscaled, orthonormal
+        z1 = _orthonormal_complement(z0, k)
+        z1t, z0t = np.swapaxes(z1, 1, 2), np.swapaxes(z0, 1, 2)
+        rows_z1 = (np.eye(k)[None] if rows is None else rows) @ z1
+        a0, a1 = _state_blocks(z1t @ x0 @ z1, z1t @ x1 @ z1, z1t @ gm, rows_z1)
+        pos = gm.shape[2]
+        r0 = np.concatenate([z0t @ x0 @ z1, z0t @ gm], axis=2)
+        r1 = np.concatenate([z0t @ x1 @ z1, np.zeros((g, f, pos))], axis=2)
+        velocity, free, feedback = z1, z0, (r0, r1)
+    else:
+        a0, a1 = _state_blocks(x0, x1, gm, rows)
+    shapes = ShapeMap(0, k - f, basis if basis is None or basis.ndim == 2 else basis[sel], velocity, free,
+                      feedback)
+    family = InverseSpeedFamily(a0, a1, chains - f, shapes)
+    return DeflatedGroup(sel, family, d + f, zs.doubtful[sel].copy())
+
+
+# ----------------------------------------------------------------------------- one system
 @dataclass
 class Formulation:
-    """A state matrix A(V) = A0 + A1 / V and how its eigenvectors map to q.
+    """The state matrices A(V) of one system and how their eigenvectors map to q.
 
     Attributes
     ----------
     method : str
         ``"projector"`` or ``"nullspace"``.
     matrices : SystemMatrices
-    constant : ndarray
-        A0, the speed-independent part of A.
-    inverse_speed : ndarray
-        A1, the part of A proportional to 1/V (creep damping).
+    family : InverseSpeedFamily
+        The state matrices (a stack of one system).
     constraints : ndarray (r, n)
         The independent rows of L.
     constraint_names, dropped_constraints : list of str
     basis : ndarray (n, k)
         For ``nullspace``, N (q = N z); for ``projector``, the identity.
     physical_zeros : int
-        Algebraic multiplicity of p = 0 in the constrained (reduced) system.
+        Zero eigenvalues of this state matrix that are constant processes (for the deflated
+        system, those left after deflation: usually none).
+    zero_count_doubtful : bool
+        A rank decision of the zero count was close to its tolerance.
+    deflated : bool
+        The structural zero eigenvalues are removed (:func:`deflate`).
+    removed_zeros : int
+        How many (d + f of :func:`zero_structure`).
     """
 
     method: str
-    matrices: SystemMatrices
-    constant: np.ndarray
-    inverse_speed: np.ndarray
+    matrices: object
+    family: InverseSpeedFamily
     constraints: np.ndarray
     constraint_names: list[str]
     dropped_constraints: list[str]
     basis: np.ndarray
     physical_zeros: int = 0
-    _lwork: int | None = field(default=None, repr=False)
+    zero_count_doubtful: bool = False
+    deflated: bool = False
+    removed_zeros: int = 0
+    _deflated: "Formulation | None" = field(default=None, repr=False)
 
     @property
     def rank(self) -> int:
@@ -220,76 +589,65 @@ class Formulation:
     @property
     def states(self) -> int:
         """Size of A."""
-        return self.constant.shape[0]
-
-    #: For a deflated system (:func:`deflate`): number of position states kept, else None.
-    deflated_positions: int | None = None
-    #: Orthonormal basis of ker K_r in the reduced coordinates (see :func:`zero_structure`).
-    stiffness_null: np.ndarray | None = field(default=None, repr=False)
-    #: True when a rank decision of the zero count was close to its tolerance.
-    zero_count_doubtful: bool = False
-
-    @property
-    def positions(self) -> int:
-        """Index where the position states start (= number of velocity states)."""
-        if self.deflated_positions is not None:
-            return self.states - self.deflated_positions
-        return self.states // 2
-
-    def shapes_of(self, vectors: np.ndarray) -> np.ndarray:
-        """Mode shapes in all n coordinates, up to scale, from eigenvectors of A.
-
-        The position part for full systems; the velocity part (p gamma, the same
-        shape for p != 0) for deflated ones, whose position part is incomplete.
-        """
-        if self.deflated_positions is not None:
-            return self.basis @ vectors[..., :self.positions, :]
-        if self.method == "nullspace":
-            return self.basis @ vectors[..., self.positions:, :]
-        return vectors[..., self.positions:, :]
-
-    def state_matrix(self, speed: float) -> np.ndarray:
-        """A at ``speed`` (m/s)."""
-        if not MIN_SPEED <= speed <= MAX_SPEED:
-            raise RequestError(f"the speed must be between {MIN_SPEED:g} and {MAX_SPEED:g} m/s, got {speed!r}")
-        return self.constant + self.inverse_speed * (1.0 / speed)
-
-    def state_matrices(self, speeds) -> np.ndarray:
-        """A stacked over ``speeds`` (m/s), shape (len(speeds), states, states)."""
-        v = np.asarray(speeds, dtype=float).reshape(-1)
-        if not np.all((v >= MIN_SPEED) & (v <= MAX_SPEED)):
-            raise RequestError(f"every speed must be between {MIN_SPEED:g} and {MAX_SPEED:g} m/s")
-        return self.constant[None] + self.inverse_speed[None] * (1.0 / v)[:, None, None]
-
-    def eigenvalues(self, speeds) -> np.ndarray:
-        """Eigenvalues of A at each speed, shape (len(speeds), states); one LAPACK call
-        (dgeev, no eigenvectors) per speed, looped in C over the stack."""
-        v = np.asarray(speeds, dtype=float).reshape(-1)
-        if v.size == 1:
-            return self.eigenvalues_at(float(v[0]))[None]
-        return np.linalg.eigvals(self.state_matrices(v))
-
-    def eigenvalues_at(self, speed: float) -> np.ndarray:
-        """Eigenvalues of A at one speed: LAPACK dgeev called directly, workspace size cached.
-
-        dgeev is handed A^T, a Fortran-ordered view of the C-ordered A (same
-        eigenvalues), so nothing is copied.
-        """
-        a = self.state_matrix(speed)
-        if self._lwork is None:
-            self._lwork = int(lapack.dgeev_lwork(a.shape[0], compute_vl=0, compute_vr=0)[0])
-        wr, wi, _, _, info = lapack.dgeev(a.T, compute_vl=0, compute_vr=0, lwork=self._lwork, overwrite_a=1)
-        if info != 0:  # pragma: no cover - QR failed to converge
-            return np.linalg.eigvals(self.state_matrix(speed))
-        return wr + 1j * wi
+        return self.family.states
 
     @property
     def spurious(self) -> int:
         """Number of spurious (constraint) eigenvalues: 2 rank L for the projector, 0 for the null space."""
         return 2 * self.rank if self.method == "projector" else 0
 
+    @property
+    def cluster(self) -> int:
+        """Eigenvalues of A that are zero or spurious (counted, never decided from the eigenvalues)."""
+        return self.spurious + self.physical_zeros
+
+    @property
+    def positions(self) -> int:
+        """Index where the position states start (= number of velocity states)."""
+        return self.family.shape_map.stop if self.deflated else self.states // 2
+
+    def state_matrix(self, speed: float) -> np.ndarray:
+        """A at ``speed`` (m/s)."""
+        return self.family.state_matrices(check_speeds(speed))[0]
+
+    def state_matrices(self, speeds) -> np.ndarray:
+        """A stacked over ``speeds`` (m/s), shape (len(speeds), states, states)."""
+        return self.family.state_matrices(check_speeds(speeds))
+
+    def derivative(self, speed: float) -> np.ndarray:
+        """dA/dV at ``speed`` (m/s), 1/s per m/s."""
+        return self.family.derivatives(check_speeds(speed))[0]
+
+    def eigenvalues(self, speeds) -> np.ndarray:
+        """Eigenvalues of A at each speed, shape (len(speeds), states): one LAPACK dgeev without
+        eigenvectors per speed."""
+        return eigvals_stack(self.state_matrices(speeds))
+
+    def eigenvalues_at(self, speed: float) -> np.ndarray:
+        """Eigenvalues of A at one speed."""
+        return self.eigenvalues([speed])[0]
+
+    def shapes_of(self, vectors: np.ndarray, eigenvalues=None, speed: float | None = None) -> np.ndarray:
+        """Mode shapes in all n coordinates, up to scale, from eigenvectors (columns) of A.
+
+        The position part for full systems; the velocity part (p gamma, the same shape for
+        p != 0) for deflated ones, whose position part is incomplete (their free-motion
+        components need the eigenvalues and the speed).
+        """
+        vec = np.asarray(vectors)
+        flat = vec.ndim == 2
+        vec = vec[None] if flat else vec
+        m = vec.shape[-1]
+        p = np.ones((vec.shape[0], m), complex) if eigenvalues is None else \
+            np.broadcast_to(np.asarray(eigenvalues, dtype=complex), (vec.shape[0], m))
+        v = np.full(vec.shape[0], 1.0 if speed is None else float(speed))
+        out = self.family.shapes(vec, p, v, np.zeros(vec.shape[0], dtype=int))
+        return out[0] if flat else out
+
     def coordinates_of(self, vectors: np.ndarray) -> np.ndarray:
-        """Position part of eigenvectors of A, in all n coordinates (gamma)."""
+        """Position part of eigenvectors of a full (not deflated) A, in all n coordinates (gamma)."""
+        if self.deflated:
+            raise ValueError("a deflated formulation has no complete position part: use shapes_of")
         pos = vectors[self.positions:]
         return self.basis @ pos if self.method == "nullspace" else pos
 
@@ -301,96 +659,15 @@ class Formulation:
         den = np.linalg.norm(self.constraints, 2) * np.linalg.norm(gamma, axis=0)
         return num / np.where(den > 0, den, 1.0)
 
-
-def deflate(form: Formulation) -> Formulation:
-    """The null-space system with its structural zero eigenvalues removed (fewer states, same
-    non-zero eigenvalues), for sweeps and critical speeds.
-
-    With G = -M_r^-1 K_r the position block of A and W = [W1, W0] an orthonormal basis
-    (SVD of G) in which W0 spans ker K_r, the position states along W0 feed nothing
-    back; dropping them leaves
-
-        A' = [[-M_r^-1 D_r, G W1], [W1^T, 0]]      (2k - dim ker K_r states)
-
-    whose eigenvalues are those of A minus dim ker K_r zeros.  Eigenvectors keep the
-    velocity part z' = p N^T gamma, so mode shapes are taken from it (``basis`` maps it to q).
-    """
-    if form.method != "nullspace":
-        raise ValueError("deflate() takes a null-space formulation")
-    k = form.positions
-    g = form.constant[:k, k:]
-    if k == 0 or form.stiffness_null is None or form.stiffness_null.shape[1] == 0:
-        return form
-    # W1: orthonormal complement of ker K_r
-    q, _ = np.linalg.qr(np.hstack([form.stiffness_null, np.eye(k)]))
-    w1 = q[:, form.stiffness_null.shape[1]:k]
-    rank = w1.shape[1]
-    size = k + rank
-    a0 = np.zeros((size, size))
-    a1 = np.zeros((size, size))
-    a0[:k, :k] = form.constant[:k, :k]
-    a0[:k, k:] = g @ w1
-    a0[k:, :k] = w1.T
-    a1[:k, :k] = form.inverse_speed[:k, :k]
-    out = Formulation("nullspace", form.matrices, a0, a1, form.constraints, form.constraint_names,
-                      form.dropped_constraints, form.basis, form.physical_zeros - (k - rank))
-    out.deflated_positions = rank
-    out.zero_count_doubtful = form.zero_count_doubtful
-    return out
-
-
-_CONSTRAINT_CACHE: dict = {}
-
-
-def _constraints(sm: SystemMatrices):
-    # design studies rebuild the same constraint rows thousands of times: remember the split
-    key = (sm.constraints.shape, sm.constraints.tobytes(), tuple(sm.constraint_names))
-    hit = _CONSTRAINT_CACHE.get(key)
-    if hit is None:
-        hit = independent_constraints(sm.constraints, sm.constraint_names)
-        if len(_CONSTRAINT_CACHE) > 64:
-            _CONSTRAINT_CACHE.clear()
-        _CONSTRAINT_CACHE[key] = hit
-    kept, names, dropped = hit
-    if dropped:
-        warnings.warn(
-            f"redundant constraints: rank L = {kept.shape[0]} < {sm.constraints.shape[0]} rows; "
-            f"dropped the dependent row(s) {', '.join(dropped)}",
-            RailstabWarning, stacklevel=3)
-    return kept, names, dropped
-
-
-_BASIS_CACHE: dict = {}
-
-
-def _null_basis(lmat: np.ndarray, n: int) -> np.ndarray:
-    if lmat.shape[0] == 0:
-        return np.eye(n)
-    key = (lmat.shape, lmat.tobytes())
-    hit = _BASIS_CACHE.get(key)
-    if hit is None:
-        _, _, vh = np.linalg.svd(lmat)
-        hit = vh[lmat.shape[0]:].T.copy()
-        hit.setflags(write=False)
-        if len(_BASIS_CACHE) > 64:
-            _BASIS_CACHE.clear()
-        _BASIS_CACHE[key] = hit
-    return hit
-
-
-def _second_order(mass, damping, creep, stiffness):
-    """A0, A1 of [[-M^-1 D, -M^-1 K], [I, 0]] with D = damping + creep / V."""
-    k = mass.shape[0]
-    cho = sla.cho_factor(mass)
-    rhs = np.hstack([damping, creep, stiffness])
-    sol = sla.cho_solve(cho, rhs)
-    a0 = np.zeros((2 * k, 2 * k))
-    a1 = np.zeros((2 * k, 2 * k))
-    a0[:k, :k] = -sol[:, :k]
-    a1[:k, :k] = -sol[:, k:2 * k]
-    a0[:k, k:] = -sol[:, 2 * k:]
-    a0[k:, :k] = np.eye(k)
-    return a0, a1
+    def deflate(self) -> "Formulation":
+        """The deflated null-space formulation of the same system (computed once)."""
+        if self.deflated:
+            return self
+        if self._deflated is None:
+            self._deflated = _deflated_of(self.matrices, self.constraints, self.constraint_names,
+                                          self.dropped_constraints, self.basis if self.method == "nullspace"
+                                          else None)
+        return self._deflated
 
 
 def _check_finite(*mats) -> None:
@@ -399,31 +676,37 @@ def _check_finite(*mats) -> None:
                            "out of any physical range")
 
 
-def _check_mass(sm: SystemMatrices) -> None:
+def _check_mass(sm) -> None:
     d = np.diag(sm.mass)
     if np.any(~(d > 0)):
         bad = [c for c, v in zip(sm.coordinates, d) if not v > 0]
         raise RequestError(f"the mass matrix is not positive definite (coordinates {', '.join(bad)})")
 
 
-def formulate(sm: SystemMatrices, method: str = "projector") -> Formulation:
-    """Build the state matrix of a system by the chosen method (see :func:`_formulate`).
-
-    Raises
-    ------
-    RequestError
-        For an unknown method, or matrices that cannot be factored (a mass matrix
-        that is not positive definite, constraints that make L M^-1 L^T singular).
-    """
-    try:
-        return _formulate(sm, method)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise RequestError(f"the equations of motion cannot be formulated ({exc}); "
-                           "check masses, inertias and constraints for extreme values") from None
+def _reduced(sm, basis):
+    """N^T X N of M, B, F1 and C + K of one system, each a stack of one."""
+    stack = np.stack([sm.mass, sm.damping, sm.creep_damping, sm.total_stiffness()])
+    red = reduce_stack(basis, stack)
+    return tuple(red[i][None] for i in range(4))
 
 
-def _formulate(sm: SystemMatrices, method: str = "projector") -> Formulation:
-    """Build the state matrix of a system by the chosen method.
+def _deflated_of(sm, kept, names, dropped, basis=None) -> Formulation:
+    n = sm.n
+    if basis is None:
+        basis = null_basis(kept, n)
+    reduced = _reduced(sm, basis)
+    zs = zero_structure(*reduced)
+    if not zs.valid[0]:
+        raise RequestError("the reduced mass matrix N^T M N is not positive definite")
+    group = deflate_stack(*reduced, basis=basis, structure=zs)[0]
+    _check_finite(group.family.constant, group.family.inverse_speed)
+    return Formulation("nullspace", sm, group.family, kept, names, dropped, basis,
+                       physical_zeros=group.family.cluster, zero_count_doubtful=bool(zs.doubtful[0]),
+                       deflated=True, removed_zeros=group.removed)
+
+
+def formulate(sm, method: str = "projector") -> Formulation:
+    """Build the state matrices of a system by the chosen method.
 
     Parameters
     ----------
@@ -433,22 +716,37 @@ def _formulate(sm: SystemMatrices, method: str = "projector") -> Formulation:
     Returns
     -------
     Formulation
+
+    Raises
+    ------
+    RequestError
+        For an unknown method, or matrices that cannot be factored (a mass matrix
+        that is not positive definite, constraints that make L M^-1 L^T singular).
     """
     if method not in METHODS:
         raise RequestError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+    try:
+        return _formulate(sm, method)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise RequestError(f"the equations of motion cannot be formulated ({exc}); "
+                           "check masses, inertias and constraints for extreme values") from None
+
+
+def _formulate(sm, method: str) -> Formulation:
     _check_mass(sm)
-    lmat, names, dropped = _constraints(sm)
+    lmat, names, dropped = split_constraints(sm.constraints, sm.constraint_names)
     n = sm.n
-    basis = _null_basis(lmat, n)
-    nt = basis.T   # the reduced matrices N^T X N, for the zero count and the null-space system
-    reduced = [nt @ x @ basis for x in (sm.mass, sm.damping, sm.creep_damping, sm.total_stiffness())]
-    zeros, ker_k, doubt = zero_structure(*reduced)
+    basis = null_basis(lmat, n)
+    reduced = _reduced(sm, basis)
+    zs = zero_structure(*reduced)
+    zeros, doubt = int(zs.zeros[0]), bool(zs.doubtful[0])
     if method == "nullspace":
-        r0, r1 = _second_order(*reduced)
-        _check_finite(r0, r1)
-        out = Formulation("nullspace", sm, r0, r1, lmat, names, dropped, basis, zeros)
-        out.stiffness_null, out.zero_count_doubtful = ker_k, doubt
-        return out
+        k = basis.shape[1]
+        sol = np.linalg.solve(reduced[0], np.concatenate(reduced[1:], axis=2))
+        a0, a1 = _state_blocks(-sol[:, :, :k], -sol[:, :, k:2 * k], -sol[:, :, 2 * k:])
+        _check_finite(a0, a1)
+        family = InverseSpeedFamily(a0, a1, zeros, ShapeMap(k, 2 * k, basis))
+        return Formulation("nullspace", sm, family, lmat, names, dropped, basis, zeros, doubt)
     cho = sla.cho_factor(sm.mass)
     rhs = np.hstack([sm.damping, sm.creep_damping, sm.total_stiffness()])
     sol = sla.cho_solve(cho, rhs)                      # M^-1 [B, F1, C + K]
@@ -462,13 +760,15 @@ def _formulate(sm: SystemMatrices, method: str = "projector") -> Formulation:
                           RailstabWarning, stacklevel=3)
         s_cho = sla.cho_factor(s_mat)
         sol = sol - x @ sla.cho_solve(s_cho, lmat @ sol)   # Q M^-1 [...] = (I - X S^-1 L) M^-1 [...]
-    a0 = np.zeros((2 * n, 2 * n))
-    a1 = np.zeros((2 * n, 2 * n))
-    a0[:n, :n] = -sol[:, :n]
-    a1[:n, :n] = -sol[:, n:2 * n]
-    a0[:n, n:] = -sol[:, 2 * n:]
-    a0[n:, :n] = np.eye(n)
+    a0, a1 = _state_blocks(-sol[None, :, :n], -sol[None, :, n:2 * n], -sol[None, :, 2 * n:])
     _check_finite(a0, a1)
-    out = Formulation("projector", sm, a0, a1, lmat, names, dropped, np.eye(n), zeros)
-    out.stiffness_null, out.zero_count_doubtful = ker_k, doubt
-    return out
+    family = InverseSpeedFamily(a0, a1, 2 * lmat.shape[0] + zeros, ShapeMap(n, 2 * n))
+    return Formulation("projector", sm, family, lmat, names, dropped, np.eye(n), zeros, doubt)
+
+
+def deflate(form: Formulation) -> Formulation:
+    """The null-space system with its structural zero eigenvalues removed (fewer states, same
+    non-zero eigenvalues), for sweeps and critical speeds: :meth:`Formulation.deflate`."""
+    if form.method != "nullspace":
+        raise ValueError("deflate() takes a null-space formulation")
+    return form.deflate()

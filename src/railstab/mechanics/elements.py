@@ -55,6 +55,15 @@ class Body:
         """The diagonal entry of M for ``dof`` (kg or kg m^2)."""
         return getattr(self, INERTIA_FIELDS[dof])
 
+    @property
+    def key(self) -> str:
+        """``bodies[NAME]``: the prefix of the element's keys in a model file."""
+        return f"bodies[{self.name}]"
+
+    def fields(self) -> dict:
+        """The scalar fields that enter the matrices as coefficients, by the names terms use."""
+        return {"mass": self.mass, "yaw_inertia": self.yaw_inertia}
+
 
 @dataclass(frozen=True)
 class Wheelset(Body):
@@ -93,6 +102,15 @@ class Wheelset(Body):
     def is_wheelset(self) -> bool:
         return True
 
+    @property
+    def key(self) -> str:
+        return f"wheelsets[{self.name}]"
+
+    def fields(self) -> dict:
+        return {"mass": self.mass, "yaw_inertia": self.yaw_inertia, "spin_inertia": self.spin_inertia,
+                "conicity": self.conicity, "f11": self.f11, "f22": self.f22,
+                "gravitational_lateral": self.gravitational_lateral, "gravitational_yaw": self.gravitational_yaw}
+
 
 @dataclass(frozen=True)
 class Connection:
@@ -121,6 +139,15 @@ class Connection:
     damping: Mapping[str, float]
     rigid: tuple[str, ...]
 
+    @property
+    def key(self) -> str:
+        return f"connections[{self.name}]"
+
+    def fields(self) -> dict:
+        out = {f"stiffness.{d}": v for d, v in self.stiffness.items()}
+        out.update({f"damping.{d}": v for d, v in self.damping.items()})
+        return out
+
 
 @dataclass(frozen=True)
 class Constraint:
@@ -128,6 +155,13 @@ class Constraint:
 
     name: str
     terms: Mapping[str, float]
+
+    @property
+    def key(self) -> str:
+        return f"constraints[{self.name}]"
+
+    def fields(self) -> dict:
+        return {}
 
 
 @dataclass

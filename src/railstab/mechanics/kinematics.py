@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 __all__ = ["GROUND", "BODY_DOFS", "WHEELSET_DOFS", "DIRECTIONS", "INERTIA_FIELDS", "point_jacobian",
-           "point_displacement", "involves", "direction_dimension"]
+           "point_displacement", "point_jacobian_at", "involves", "direction_dimension"]
 
 #: The fixed body.
 GROUND = "ground"
@@ -62,6 +62,24 @@ def point_displacement(dofs, point, values) -> np.ndarray:
     psi = q.get("yaw", 0.0)
     c, s = math.cos(psi), math.sin(psi)
     return np.array([q.get("x", 0.0) + a * c - b * s - a, q.get("y", 0.0) + a * s + b * c - b, psi])
+
+
+def point_jacobian_at(dofs, point, values) -> np.ndarray:
+    """The exact derivative (3 x len(dofs)) of :func:`point_displacement` at ``values``: the
+    velocity of a body point per unit rate of each coordinate."""
+    q = dict(zip(dofs, values))
+    a, b = point
+    psi = q.get("yaw", 0.0)
+    c, s = math.cos(psi), math.sin(psi)
+    out = np.zeros((3, len(dofs)))
+    for k, dof in enumerate(dofs):
+        if dof == "x":
+            out[0, k] = 1.0
+        elif dof == "y":
+            out[1, k] = 1.0
+        elif dof == "yaw":
+            out[0, k], out[1, k], out[2, k] = -a * s - b * c, a * c - b * s, 1.0
+    return out
 
 
 def involves(dofs, point, direction: str) -> bool:

@@ -66,6 +66,35 @@ class Model(Vehicle):
     #: The raw data validated (the file with the variant and overrides applied).
     data: dict = field(default_factory=dict, repr=False)
 
+    def fields_set_by(self, name: str) -> list[tuple[str, float]]:
+        """The keys of the model's numbers that ``name`` (a parameter or a key path, as with
+        ``--set``) sets, each with the sign its value enters with (``"-name"`` gives -1).
+
+        A parameter sets every key whose value went through it (:attr:`references`); a key path
+        sets the keys it names.
+
+        Raises
+        ------
+        ModelError
+            When ``name`` is neither a parameter nor a key path of the model, or names a key the
+            model does not read as a number.
+        """
+        keys = apply_override(copy_tree(self.raw), name, 0.0, "--set")
+        out: list[tuple[str, float]] = []
+        for key in keys:
+            if key.startswith("parameters."):
+                pname = key.split(".", 1)[1]
+                for field_key, refs in self.references.items():
+                    for ref, sign in refs:
+                        if ref == pname:
+                            out.append((field_key, sign))
+                            break
+            elif key in self.references:
+                out.append((key, 1.0))
+            else:
+                raise ModelError(f"{name} sets {key}, which the model does not read as a number", "--set", name)
+        return out
+
     def with_overrides(self, overrides: Iterable[tuple[str, Any]] = (), variant: str | None = None) -> "Model":
         """A new model from this one's file with further overrides or another variant."""
         return model_from_dict(self.raw, source=self.source, variant=variant or self.variant or "none",

@@ -15,15 +15,17 @@ import math
 import re
 from typing import Any, Mapping
 
+import numpy as np
+
 from ..errors import ModelError
 from ..mechanics.contact.creep import hertz_contact, kalker_coefficients, shear_modulus
 from ..mechanics.elements import Body, Connection, Constraint, Wheelset
-from ..mechanics.kinematics import BODY_DOFS, DIRECTIONS, GROUND, WHEELSET_DOFS
+from ..mechanics.kinematics import BODY_DOFS, DIRECTIONS, GROUND, WHEELSET_DOFS, direction_dimension, involves
 from ..units import to_si
 from .checks import check_keys, suggest
 
 __all__ = ["Resolver", "validate_body", "validate_wheelset", "validate_connection", "validate_constraint",
-           "check_parameter_chain", "NAME_RE", "MODEL_KEYS"]
+           "check_parameter_chain", "NAME_RE", "MODEL_KEYS", "COEFFICIENT_KEYS", "accepts"]
 
 NAME_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_\-+]*$")
 
@@ -36,6 +38,33 @@ _WHEELSET_KEYS = (
 _CONNECTION_KEYS = ("name", "between", "at", "stiffness", "damping", "rigid", "description")
 _CONSTRAINT_KEYS = ("name", "terms", "description")
 
+
+
+#: Keys of an entry whose number becomes an element field unchanged (a coefficient of the
+#: matrices), per kind of entry: key -> (field, what the validation accepts).  Every other
+#: number of an entry (a radius, an attachment point, an input of Hertz contact) is turned
+#: into fields by the entry's rule as a whole.
+COEFFICIENT_KEYS = {
+    "bodies": {"mass": ("mass", "positive"), "yaw_inertia": ("yaw_inertia", "positive")},
+    "wheelsets": {"mass": ("mass", "positive"), "yaw_inertia": ("yaw_inertia", "positive"),
+                  "spin_inertia": ("spin_inertia", "positive"), "conicity": ("conicity", "nonnegative"),
+                  "creep.f11": ("f11", "positive"), "creep.f22": ("f22", "positive"),
+                  "gravitational_stiffness.lateral": ("gravitational_lateral", "any"),
+                  "gravitational_stiffness.yaw": ("gravitational_yaw", "any")},
+    "connections": {f"{kind}.{d}": (f"{kind}.{d}", "nonnegative")
+                    for kind in ("stiffness", "damping") for d in DIRECTIONS},
+}
+
+
+def accepts(rule: str, values: np.ndarray) -> np.ndarray:
+    """Where ``values`` certainly pass a :data:`COEFFICIENT_KEYS` rule (finite, and positive or
+    non-negative as it says); the validation itself refuses nothing that passes."""
+    ok = np.isfinite(values)
+    if rule == "positive":
+        ok &= values > 0
+    elif rule == "nonnegative":
+        ok &= values >= 0
+    return ok
 
 
 class Resolver:
@@ -291,10 +320,8 @@ def validate_connection(entry, res, bodies: Mapping[str, Body], source, where) -
     c_raw = _table(entry.get("damping"), source, f"{where}.damping")
     check_keys(k_raw, DIRECTIONS, source, f"{where}.stiffness")
     check_keys(c_raw, DIRECTIONS, source, f"{where}.damping")
-    stiff = {d: res(v, "angular_stiffness" if d == "yaw" else "stiffness", f"{where}.stiffness.{d}")
-             for d, v in k_raw.items()}
-    damp = {d: res(v, "angular_damping" if d == "yaw" else "damping", f"{where}.damping.{d}")
-            for d, v in c_raw.items()}
+    stiff = {d: res(v, direction_dimension(d, "stiffness"), f"{where}.stiffness.{d}") for d, v in k_raw.items()}
+    damp = {d: res(v, direction_dimension(d, "damping"), f"{where}.damping.{d}") for d, v in c_raw.items()}
     for table, what in ((stiff, "stiffness"), (damp, "damping")):
         for d, v in table.items():
             if v < 0:
@@ -309,18 +336,7 @@ def validate_connection(entry, res, bodies: Mapping[str, Body], source, where) -
         raise ModelError("a direction is listed twice", source, f"{where}.rigid")
     # a rigid direction must involve a degree of freedom of one of the two bodies
     for d in rigid:
-        involved = False
-        for bname, (px, py) in zip(between, pts):
-            if bname == GROUND:
-                continue
-            dofs = bodies[bname].dofs
-            if d == "x":
-                involved |= "x" in dofs or ("yaw" in dofs and py != 0.0)
-            elif d == "y":
-                involved |= "y" in dofs or ("yaw" in dofs and px != 0.0)
-            else:
-                involved |= "yaw" in dofs
-        if not involved:
+        if not any(involves(bodies[b].dofs, point, d) for b, point in zip(between, pts) if b != GROUND):
             raise ModelError(f"rigid direction {d!r} names no degree of freedom of {between[0]!r} or "
                              f"{between[1]!r}", source, f"{where}.rigid")
     return Connection(name=name, between=(between[0], between[1]), at=pts, stiffness=stiff, damping=damp,

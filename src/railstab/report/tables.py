@@ -9,9 +9,10 @@ import math
 
 import numpy as np
 
+from ..analysis.modal import ModalAnalysis, Mode
 from ..linear.formulation import Formulation
+from ..linear.stability import is_neutral
 from ..model import Model
-from ..analysis.modal import NEUTRAL_TOL, ModalAnalysis, Mode
 
 __all__ = [
     "format_eigenvalue",
@@ -54,9 +55,9 @@ def _g(x: float, digits: int = 4) -> str:
 def format_eigenvalue(p: complex, pair: bool = False, digits: int = 4) -> str:
     """``-2.33 ± 17.3i`` for a pair, ``1.24 + 11.9i`` for one member, ``-990`` for a real one.
 
-    A real part within the neutral band (|Re p| <= NEUTRAL_TOL |p|) is printed as 0,
+    A real part within the neutral band (:func:`railstab.linear.stability.is_neutral`) is printed as 0,
     as the paper prints its undamped pairs (``±857i``)."""
-    if p.imag != 0 and abs(p.real) <= NEUTRAL_TOL * abs(p):
+    if p.imag != 0 and is_neutral(p):
         p = complex(0.0, p.imag)
         return f"±{_g(abs(p.imag), digits)}i" if pair else f"{'-' if p.imag < 0 else ''}{_g(abs(p.imag), digits)}i"
     if p.imag == 0:
@@ -102,7 +103,7 @@ def _hz(m: Mode) -> str:
 def _damping(m: Mode) -> str:
     if not math.isfinite(m.damping_ratio):
         return ""
-    return "0" if abs(m.damping_ratio) <= NEUTRAL_TOL else f"{m.damping_ratio:.4f}"
+    return "0" if is_neutral(m.eigenvalue) else f"{m.damping_ratio:.4f}"
 
 
 def _table(header, rows, align=None) -> str:
@@ -457,16 +458,22 @@ def limit_table(lim) -> str:
 def study_table(st, output=None) -> str:
     """Summary of a study: counts by status, quantiles, indices; the points when few."""
     s = st.summary()
-    lo, hi = st.speed_range
-    lines = [f"{st.model_name}: {s['points']} points over {', '.join(st.names)}; critical speed searched in "
-             f"{lo * 3.6:.4g}-{hi * 3.6:.4g} km/h; {st.evaluated} computed" + (f", written to {output}" if output else "")]
+    critical = st.quantity == "critical_speed"
+    if critical:
+        lo, hi = st.speed_range
+        what = f"critical speed searched in {lo * 3.6:.4g}-{hi * 3.6:.4g} km/h"
+    else:
+        what = "least damping ratio of the oscillatory modes"
+    lines = [f"{st.model_name}: {s['points']} points over {', '.join(st.names)}; {what}; {st.evaluated} computed"
+             + (f", written to {output}" if output else "")]
     lines.append("status: " + ", ".join(f"{k} {v}" for k, v in s["status"].items()))
     if getattr(st, "path", ""):
         lines.append(f"computed on the {st.path}" if st.path.startswith("parametric") else st.path)
-    c = s["critical_speed"]
+    c = s[st.quantity]
+    factor, unit = (3.6, "km/h") if critical else (100.0, "%")
     if c["min"] is not None:
-        lines.append("critical speed (km/h): " + ", ".join(
-            f"{k} {v * 3.6:.2f}" for k, v in c.items() if v is not None))
+        lines.append(f"{'critical speed' if critical else 'least damping ratio'} ({unit}): " + ", ".join(
+            f"{k} {v * factor:.2f}" for k, v in c.items() if v is not None))
     if st.indices:
         lines.append("")
         rows = [(n, f"{st.indices['first_order'][n]:.3f}", f"{st.indices['total'][n]:.3f}") for n in st.names]
@@ -475,10 +482,12 @@ def study_table(st, output=None) -> str:
         lines.append("")
         rows = []
         for r in st.records:
+            v = r[st.quantity]
             rows.append([f"{r[n]:.6g}" for n in st.names] +
-                        ["" if r["critical_speed"] is None else f"{r['critical_speed'] * 3.6:.3f}",
+                        ["" if v is None else f"{v * factor:.3f}",
                          "" if r["frequency_hz"] is None else f"{r['frequency_hz']:.3f}", r["status"], r["label"]])
-        lines.append(_table(st.names + ["V_c (km/h)", "Hz", "status", "mode"], rows,
+        head = "V_c (km/h)" if critical else "damping (%)"
+        lines.append(_table(st.names + [head, "Hz", "status", "mode"], rows,
                             [">"] * len(st.names) + [">", ">", "<", "<"]))
     return "\n".join(lines)
 

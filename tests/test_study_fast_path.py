@@ -1,21 +1,21 @@
-"""The study fast path (railstab.parametric, railstab.critical_batch) against independent results:
-the rebuilt model (validation + assembly + formulation per point), the one-system solver,
-and Hurwitz's criterion for the 2-dof wheelset."""
+"""The study fast path (railstab.study.parametric and evaluate) against independent results:
+the model rebuilt at each point (validation + assembly + formulation: the same numbers, bit for
+bit), the one-model API (the same records, exactly), and Hurwitz's criterion for the 2-dof wheelset."""
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from railstab import load_model
+from railstab import CriticalSpeedSolver, load_model
+from railstab.analysis.critical import search
+from railstab.linear.formulation import InverseSpeedFamily, formulate
 from railstab.mechanics.assembly import assemble
-from railstab.analysis.critical.search import CriticalSpeedSolver
-from railstab.analysis.critical.batch import batch_critical_speeds
-from railstab.linear.formulation import deflate, formulate
-from railstab.study.parametric import NotParametric, ParametricSystem, batch_formulation, critical_speeds
 from railstab.study import evaluate_points, run_study
+from railstab.study.evaluate import CriticalSpeeds, deflated_points
+from railstab.study.parametric import NotParametric, ParametricSystem
 
-from conftest import build, match_eigenvalues
+from conftest import build
 from test_critical import PARAMS, hurwitz_critical_speed, wheelset_on_springs
 
 WHEELSET_NAMES = ["wheelsets.ws.mass", "wheelsets.ws.yaw_inertia", "wheelsets.ws.conicity",
@@ -23,44 +23,41 @@ WHEELSET_NAMES = ["wheelsets.ws.mass", "wheelsets.ws.yaw_inertia", "wheelsets.ws
                   "connections.k.stiffness.yaw"]
 
 
-def _reduced_by_rebuild(model, names, point, basis):
-    sm = assemble(model.with_overrides(list(zip(names, map(float, point)))))
-    return {"mass": sm.mass, "damping": sm.damping, "stiffness": sm.stiffness, "creep_damping": sm.creep_damping,
-            "creep_stiffness": sm.creep_stiffness}, {k: basis.T @ v @ basis for k, v in
-                                                      (("mass", sm.mass), ("damping", sm.damping),
-                                                       ("stiffness", sm.stiffness),
-                                                       ("creep_damping", sm.creep_damping),
-                                                       ("creep_stiffness", sm.creep_stiffness))}
+MATRICES = ("mass", "damping", "stiffness", "creep_damping", "creep_stiffness")
+
+
+def _rebuilt(model, names, point):
+    return model.with_overrides(list(zip(names, map(float, point))))
+
+
+def _assert_matrices_are_the_rebuilt_models(model, names, pts):
+    system = ParametricSystem(model, names)
+    got = system.matrices(np.asarray(pts, dtype=float))
+    assert got.valid.all()
+    for i, p in enumerate(pts):
+        sm = assemble(_rebuilt(model, names, p))
+        for k in MATRICES:
+            assert np.array_equal(got.matrices[k][i], getattr(sm, k)), k
+        lmat = got.constraints if got.constraints.ndim == 2 else got.constraints[i]
+        assert np.array_equal(lmat, sm.constraints)
+    return system
 
 
 @settings(max_examples=30, deadline=None, derandomize=True)
 @given(st.lists(st.floats(0.3, 3.0), min_size=7, max_size=7), st.integers(0, 3))
 def test_matrices_equal_the_rebuilt_model(factors, case):
-    """Every varied field, scaled at random: N^T X N equals the rebuilt model's, for M, B, C, F1, K."""
+    """Every varied field, scaled at random: M, B, C, F1, K equal the rebuilt model's, bit for bit."""
     model = build(wheelset_on_springs(*PARAMS[case]))
-    system = ParametricSystem(model, WHEELSET_NAMES)
     base = np.array([PARAMS[case][i] for i in (0, 1, 4, 5, 6, 7, 8)])
-    point = base * np.array(factors)
-    red, ok = system.reduced_matrices(point[None])
-    assert ok[0]
-    _, expected = _reduced_by_rebuild(model, WHEELSET_NAMES, point, system.basis)
-    for k, v in expected.items():
-        assert np.allclose(red[k][0], v, rtol=1e-13, atol=1e-13 * np.abs(v).max()), k
+    _assert_matrices_are_the_rebuilt_models(model, WHEELSET_NAMES, [base * np.array(factors)])
 
 
 def test_paper_model_matrices_with_constraints_and_wildcards():
     m = load_model("paper-18-100", variant="SAJ")
     names = ["conicity", "connections.springset-*.stiffness.y", "bodies.carbody.mass"]
-    system = ParametricSystem(m, names)
-    assert system.basis.shape == (17, 9)
     rng = np.random.default_rng(3)
     pts = np.column_stack([rng.uniform(0.02, 0.3, 5), rng.uniform(1e6, 1e7, 5), rng.uniform(5e3, 2e4, 5)])
-    red, ok = system.reduced_matrices(pts)
-    assert ok.all()
-    for i, p in enumerate(pts):
-        _, expected = _reduced_by_rebuild(m, names, p, system.basis)
-        for k, v in expected.items():
-            assert np.allclose(red[k][i], v, rtol=1e-12, atol=1e-12 * np.abs(v).max()), k
+    _assert_matrices_are_the_rebuilt_models(m, names, pts)
 
 
 # Test models: masses, inertias, radius, contact distance and springs are those of the bundled
@@ -93,12 +90,9 @@ def test_a_parameter_entering_with_a_minus_sign(tmp_path):
     path = tmp_path / "negated.toml"
     path.write_text(NEGATED)
     m = load_model(str(path))
-    system = ParametricSystem(m, ["kg"])
-    assert [(e, f, s) for e, f, s, _, _ in system.settings] == [("wheelsets[ws]", "gravitational_lateral", -1.0)]
-    red, _ = system.reduced_matrices(np.array([[5e5]]))
-    sm = assemble(m.with_overrides([("kg", 5e5)]))
-    assert np.allclose(red["creep_stiffness"][0], system.basis.T @ sm.creep_stiffness @ system.basis)
-    assert sm.creep_stiffness[0, 0] == -5e5
+    system = _assert_matrices_are_the_rebuilt_models(m, ["kg"], [[5e5]])
+    assert [(s.element, s.field, s.sign) for s in system.settings] == [("wheelsets[ws]", "gravitational_lateral", -1.0)]
+    assert assemble(m.with_overrides([("kg", 5e5)])).creep_stiffness[0, 0] == -5e5
 
 
 @pytest.mark.parametrize("names, why", [
@@ -127,16 +121,10 @@ def test_rebuilt_elements_give_the_rebuilt_model(name, variant, names, values):
     m = load_model(name, variant=variant)
     if names[0] not in m.parameters and "." not in names[0]:
         pytest.skip(f"{name} has no parameter {names[0]}")
-    system = ParametricSystem(m, names)
+    system = _assert_matrices_are_the_rebuilt_models(m, names, values)
     assert system.rebuilt
-    pts = np.array(values)
-    red, ok = system.reduced_matrices(pts)
-    assert ok.all()
-    for i, p in enumerate(pts):
-        _, expected = _reduced_by_rebuild(m, names, p, system.basis)
-        for k, v in expected.items():
-            assert np.allclose(red[k][i], v, rtol=1e-12, atol=1e-12 * np.abs(v).max()), k
-    assert _compare_with_solver(m, names, pts, 1.0, 100.0) <= {"ok", "stable-in-range", "unstable-at-low-end"}
+    assert _compare_with_solver(m, names, np.array(values), 1.0, 100.0) <= {"ok", "stable-in-range",
+                                                                             "unstable-at-low-end"}
 
 
 def test_a_value_the_model_refuses_in_a_rebuilt_element_is_left_to_the_rebuild():
@@ -153,27 +141,28 @@ def test_a_value_the_model_refuses_in_a_rebuilt_element_is_left_to_the_rebuild()
             assert a["label"] == b["label"]
 
 
+def _assert_families_are_the_rebuilt_models(m, names, pts):
+    system = ParametricSystem(m, names)
+    groups, ok, _ = deflated_points(system, np.asarray(pts, dtype=float))
+    assert ok.all()
+    for points, group in groups:
+        for t, i in enumerate(points):
+            form = formulate(assemble(_rebuilt(m, names, pts[i])), "nullspace").deflate()
+            assert group.family.cluster == form.family.cluster
+            assert np.array_equal(group.family.constant[t], form.family.constant[0])
+            assert np.array_equal(group.family.inverse_speed[t], form.family.inverse_speed[0])
+    return system
+
+
 @pytest.mark.parametrize("name, variant", [("paper-18-100", "SAJ"), ("paper-18-100", "SF"),
                                            ("cooperrider", None), ("wheelset", None)])
-def test_batched_formulation_has_the_spectrum_of_the_deflated_formulation(name, variant):
+def test_stacked_formulation_is_the_deflated_formulation_of_each_point(name, variant):
     m = load_model(name, variant=variant)
     names = [n for n in ("conicity", "spring_set_lateral", "lateral_stiffness") if n in m.parameters]
-    system = ParametricSystem(m, names)
     rng = np.random.default_rng(7)
     pts = np.array([[rng.uniform(0.03, 0.3) if n == "conicity" else rng.uniform(1e6, 8e6) for n in names]
                     for _ in range(4)])
-    red, ok = system.reduced_matrices(pts)
-    a0, a1, cluster, ok, doubt = batch_formulation(red["mass"], red["damping"], red["creep_damping"],
-                                                   red["stiffness"] + red["creep_stiffness"], ok)
-    assert ok.all() and not doubt.any()
-    for i, p in enumerate(pts):
-        form = deflate(formulate(assemble(m.with_overrides(list(zip(names, map(float, p))))), "nullspace"))
-        assert a0.shape[1] == form.states and cluster == form.physical_zeros
-        for v in (3.0, 40.0):
-            mine = np.linalg.eigvals(a0[i] + a1[i] / v)
-            ref = form.eigenvalues_at(v)
-            assert mine.shape == ref.shape
-            assert match_eigenvalues(mine, ref).max() <= 1e-9 * np.abs(ref).max()
+    _assert_families_are_the_rebuilt_models(m, names, pts)
 
 
 def test_batched_critical_speeds_against_hurwitz():
@@ -186,28 +175,30 @@ def test_batched_critical_speeds_against_hurwitz():
         pts.append(p[[0, 1, 4, 5, 6, 7, 8]])
         expected.append(hurwitz_critical_speed(*p, 1.0, 400.0))
     model = build(wheelset_on_springs(*PARAMS[0]))
-    recs = critical_speeds(ParametricSystem(model, WHEELSET_NAMES), np.array(pts), 1.0, 400.0, tol=1e-8)
+    recs = CriticalSpeeds(1.0, 400.0, tol=1e-8).fast(model, ParametricSystem(model, WHEELSET_NAMES), np.array(pts))
     for rec, vc in zip(recs, expected):
         assert rec["status"] == "ok"
         assert rec["critical_speed"] == pytest.approx(vc, rel=1e-7)
         assert rec["label"] == "wheelset sway and hunting"
 
 
-def _compare_with_solver(model, names, pts, vmin, vmax, tol=1e-6):
-    recs = critical_speeds(ParametricSystem(model, names), pts, vmin, vmax, tol)
+def _compare_with_solver(model, names, pts, vmin, vmax, tol=1e-6, verify=0):
+    """The fast path's records are the one-model solver's at each point: identical, not close."""
+    pts = np.asarray(pts, dtype=float)
+    recs = CriticalSpeeds(vmin, vmax, tol, verify).fast(model, ParametricSystem(model, names), pts)
     seen = set()
     for rec, p in zip(recs, pts):
-        res = CriticalSpeedSolver(model.with_overrides(list(zip(names, map(float, p))))).solve(vmin, vmax, tol)
+        res = CriticalSpeedSolver(_rebuilt(model, names, p)).solve(vmin, vmax, tol, verify=verify)
         assert rec is not None
         assert rec["status"] == res.status
         seen.add(res.status)
         if res.status == "ok":
-            assert rec["critical_speed"] == pytest.approx(res.critical.speed, rel=2 * tol)
-            assert rec["frequency_hz"] == pytest.approx(res.critical.frequency_hz, rel=1e-4)
+            assert rec["critical_speed"] == res.critical.speed
+            assert rec["frequency_hz"] == res.critical.frequency_hz
             assert rec["label"] == res.critical.label
         elif res.status == "unstable-at-low-end":
-            p0, label = max(res.unstable_at_low_end, key=lambda t: t[0].real)
-            assert rec["frequency_hz"] == pytest.approx(abs(p0.imag) / (2 * np.pi), rel=1e-9)
+            p0, label = res.unstable_at_low_end[0]
+            assert rec["frequency_hz"] == abs(p0.imag) / (2 * np.pi)
             assert rec["label"] == label
     return seen
 
@@ -234,7 +225,7 @@ def test_a_dip_between_scan_points_is_found_by_the_batch_too():
     # test_critical's case: cooperrider in 40-90 m/s is stable at both ends and at the scan point
     # between; only the Hermite dip test finds the window from 63.1 m/s
     m = load_model("cooperrider")
-    recs = critical_speeds(ParametricSystem(m, ["conicity"]), np.array([[m.wheelsets[0].conicity]]), 40.0, 90.0)
+    recs = CriticalSpeeds(40.0, 90.0).fast(m, ParametricSystem(m, ["conicity"]), np.array([[m.wheelsets[0].conicity]]))
     assert recs[0]["critical_speed"] == pytest.approx(63.126, rel=1e-4)
 
 
@@ -246,12 +237,8 @@ def test_points_the_fast_path_cannot_take_are_rebuilt():
     fast = evaluate_points("paper-18-100", "SAJ", (), names, pts, 1.0, 100.0)
     slow = evaluate_points("paper-18-100", "SAJ", (), names, pts, 1.0, 100.0, fast=False)
     for a, b in zip(fast, slow):
-        assert a["status"] == b["status"]
-        assert a["label"] == b["label"]
-        if b["critical_speed"] is None:
-            assert a["critical_speed"] is None
-        else:
-            assert a["critical_speed"] == pytest.approx(b["critical_speed"], rel=2e-6)
+        a.pop("_fast", None)
+        assert a == b
     assert slow[1]["status"].startswith("error")
 
 
@@ -261,19 +248,18 @@ def test_a_study_gives_the_same_file_fast_or_rebuilt(tmp_path):
     a = run_study("paper-18-100", names, pts, 1.0, 100.0, variant="SAJ", workers=1, output=tmp_path / "a.csv")
     b = run_study("paper-18-100", names, pts, 1.0, 100.0, variant="SAJ", workers=1, fast=False,
                   output=tmp_path / "b.csv")
-    assert a.statuses == b.statuses
-    assert np.allclose(a.critical_speeds, b.critical_speeds, rtol=2e-6, equal_nan=True)
-    assert [r["label"] for r in a.records] == [r["label"] for r in b.records]
+    assert a.records == b.records
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
 
 
-def test_an_empty_batch_and_a_batch_unstable_at_the_low_end():
-    res = batch_critical_speeds(np.zeros((0, 4, 4)), np.zeros((0, 4, 4)), 0, 1.0, 10.0)
-    assert res.status == [] and res.speed.size == 0
-    # an oscillator with negative damping: unstable everywhere
+def test_an_empty_stack_and_a_stack_unstable_at_the_low_end():
+    assert search(InverseSpeedFamily(np.zeros((0, 4, 4)), np.zeros((0, 4, 4))), 1.0, 10.0) == []
+    # an oscillator with negative damping: unstable everywhere, p = 0.1 +- i sqrt(4 - 0.01)
     a0 = np.array([[[0.2, -4.0], [1.0, 0.0]]])
-    res = batch_critical_speeds(a0, np.zeros_like(a0), 0, 1.0, 10.0)
-    assert res.status == ["unstable-at-low-end"]
-    assert res.frequency_hz[0] == pytest.approx(np.sqrt(4.0 - 0.01) / (2 * np.pi))
+    res = search(InverseSpeedFamily(a0, np.zeros_like(a0)), 1.0, 10.0)[0]
+    assert res.status == "unstable-at-low-end"
+    p, _ = res.unstable_at_low_end[0]
+    assert p == pytest.approx(complex(0.1, np.sqrt(4.0 - 0.01)))
 
 
 def test_a_bad_speed_range_is_refused_once():
@@ -281,15 +267,14 @@ def test_a_bad_speed_range_is_refused_once():
 
     with pytest.raises(RequestError, match="empty"):
         run_study("wheelset", ["conicity"], np.array([[0.1], [0.2]]), 50.0, 10.0)
-    system = ParametricSystem(load_model("wheelset"), ["wheelsets.ws.conicity"])
     with pytest.raises(RequestError, match="positive"):
-        critical_speeds(system, np.array([[0.1]]), -1.0, 10.0)
+        CriticalSpeeds(-1.0, 10.0).check()
 
 
 def test_a_system_without_physical_eigenvalues():
-    # every eigenvalue in the zero cluster: nothing can cross, as the one-system solver says
-    res = batch_critical_speeds(np.zeros((2, 2, 2)), np.zeros((2, 2, 2)), 2, 1.0, 10.0)
-    assert res.status == ["stable-in-range"] * 2
+    # every eigenvalue in the counted cluster: nothing can cross
+    res = search(InverseSpeedFamily(np.zeros((2, 2, 2)), np.zeros((2, 2, 2)), cluster=2), 1.0, 10.0)
+    assert [r.status for r in res] == ["stable-in-range"] * 2
 
 
 @settings(max_examples=40, deadline=None, derandomize=True)
@@ -444,10 +429,8 @@ def test_model_at_and_scales_of_rebuilt_elements():
 def test_verify_finds_a_window_the_scan_missed(monkeypatch):
     # without the dip test the scan of cooperrider over 40-90 m/s misses the window of instability
     # from 63.1 m/s (stable at both ends and at the scan point between); --verify finds it
-    import railstab.analysis.critical.search as critical
-    import railstab.analysis.critical.batch as batch
+    import railstab.analysis.critical.engine as critical
 
-    monkeypatch.setattr(batch, "MAX_SPLITS", 0)
     monkeypatch.setattr(critical, "MAX_SPLITS", 0)
     m = load_model("cooperrider")
     pts = [[m.wheelsets[0].conicity]]
@@ -455,7 +438,7 @@ def test_verify_finds_a_window_the_scan_missed(monkeypatch):
     assert blind[0]["status"] == "stable-in-range"
     seen = evaluate_points("cooperrider", None, (), ["conicity"], pts, 40.0, 90.0, verify=50)
     assert seen[0]["critical_speed"] == pytest.approx(63.126, rel=1e-4)
-    assert not seen[0].get("_fast")        # restarted by the one-point solver from the instability found
+    assert seen[0].get("_fast")            # the search resumes from the instability found, on the fast path too
     st = run_study("cooperrider", ["conicity"], np.array(pts), 40.0, 90.0, workers=1, verify=50)
     assert st.critical_speeds[0] == pytest.approx(63.126, rel=1e-4)
 
@@ -477,21 +460,10 @@ def test_verify_leaves_correct_points_on_the_fast_path():
 ])
 def test_moving_constraints_give_the_rebuilt_model(variant, names, values):
     m = load_model("paper-18-100", variant=variant)
-    system = ParametricSystem(m, names)
+    system = _assert_matrices_are_the_rebuilt_models(m, names, values)
     assert system.moving
-    pts = np.array(values)
-    red, ok, per_point = system._reduced(pts)
-    assert ok.all()
-    a0, a1, cluster, ok, doubt = batch_formulation(red["mass"], red["damping"], red["creep_damping"],
-                                                   red["stiffness"] + red["creep_stiffness"], ok)
-    assert ok.all()
-    for i, p in enumerate(pts):
-        form = deflate(formulate(assemble(m.with_overrides(list(zip(names, map(float, p))))), "nullspace"))
-        assert cluster == form.physical_zeros
-        for v in (3.0, 40.0):
-            mine, ref = np.linalg.eigvals(a0[i] + a1[i] / v), form.eigenvalues_at(v)
-            assert match_eigenvalues(mine, ref).max() <= 1e-9 * np.abs(ref).max()
-    assert _compare_with_solver(m, names, pts, 1.0, 100.0) == {"ok"}
+    _assert_families_are_the_rebuilt_models(m, names, np.array(values))
+    assert _compare_with_solver(m, names, values, 1.0, 100.0) == {"ok"}
 
 
 RANK_CHANGE = """

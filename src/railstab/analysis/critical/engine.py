@@ -1,0 +1,660 @@
+"""The critical-speed search, once, for one system or a stack of many.
+
+The search runs on a family of state matrices (:class:`railstab.linear.formulation.InverseSpeedFamily`
+or any object with its interface): it asks only for A(V) and dA/dV.  Each system walks its
+own way through the speed range; every step that needs eigen-analyses is carried out for all
+systems at that step at once (one LAPACK ``dgeev`` per matrix, array arithmetic across the
+systems), and no step of one system depends on another, so a system gives the same result
+alone (``critical_speed``) or in a stack of thousands (a design study).
+
+Algorithm, per system (every eigen-analysis is counted):
+
+1. **Coarse scan** at speeds spaced geometrically with a ratio of at most :data:`SCAN_RATIO`
+   (at least three points), evaluated lazily upwards.  A sample is one ``dgeev`` with left and
+   right eigenvectors of A(V): every physical eigenvalue p and its analytic derivative
+   dp/dV = w^H A'(V) v / (w^H v).
+2. **Tracking** between neighbouring samples: the eigenvalues (one per complex pair, Im p >= 0)
+   are paired by greedy assignment on the distance between the predicted p + dp/dV dV and the
+   eigenvalues found (:func:`~railstab.analysis.critical.kernels.pair_modes`).
+3. **Dips**: on every interval the real part of every tracked mode is interpolated by a cubic
+   Hermite polynomial.  Where the interpolant rises above the neutral band although both ends
+   are stable, or turns round inside the interval and comes within :data:`DIP_MARGIN` of its
+   smaller end value of zero, the interval is split at the interpolant's maximum and looked at
+   again (at most :data:`MAX_SPLITS` times), so a mode that crosses Re = 0 and comes back
+   between two scan points is not missed.
+4. **Loss of stability**: where g(V) = max over the physical eigenvalues of Re p - NEUTRAL_TOL |p|
+   changes sign (this needs no tracking), Newton's method on the margin of the crossing
+   eigenvalue, started from the root of its Hermite interpolant and kept inside the bracket
+   (bisection when a step leaves it or does not shrink it enough); a converged step is accepted
+   only when g is seen to change sign across it within the tolerance.  Then probes below the
+   result, where modes rising at the bracket's low end would cross by their linear prediction,
+   look for an earlier sign change.
+5. With ``all_crossings``, every sign change of a tracked mode (re-stabilisation, second modes) is
+   located by Newton on that mode; an interval whose located crossings do not account for the
+   change of the number of unstable eigenvalues is split and looked at again.
+6. With ``verify = N``, max Re p is checked (eigenvalues only) at N speeds below the result,
+   and the search is resumed from an instability found there (a window too narrow for step 3).
+
+Zero and spurious eigenvalues never count: the family's counted cluster is removed at every
+sample by :func:`railstab.linear.stability.cluster_mask` (the deflated null-space family has
+none).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ...linear.eigen import eig_stack, eigenvalue_derivatives, eigvals_stack
+from ...linear.stability import MAX_EIGENVALUE, NEUTRAL_TOL, cluster_mask, is_hopf, margins
+from .kernels import hermite_bracket_root, hermite_interior_max, pair_modes, scan_speeds
+
+__all__ = ["SearchSettings", "Found", "SystemSearch", "search", "SCAN_RATIO", "MAX_SPLITS", "DIP_MARGIN",
+           "MIN_SPLIT", "MAX_ITER"]
+
+#: Largest ratio of neighbouring speeds of the coarse scan.
+SCAN_RATIO = 2.0
+#: Most splits of scan intervals to look for dips.
+MAX_SPLITS = 24
+#: A mode's interpolated real part that turns round inside an interval and comes within this
+#: fraction of its smaller end value of zero makes the interval split.
+DIP_MARGIN = 0.5
+#: Intervals narrower than this fraction of the speed are not split.
+MIN_SPLIT = 1e-3
+#: Most Newton iterations per crossing.
+MAX_ITER = 60
+#: Most restarts of the search from instabilities the verification finds.
+VERIFY_ROUNDS = 8
+
+
+@dataclass
+class SearchSettings:
+    """Settings of :func:`search` (the module's constants by default, read when the search runs).
+
+    Attributes
+    ----------
+    tol : float
+        Relative tolerance on the critical speed.
+    all_crossings : bool
+        Locate every crossing in the range, not only the first loss of stability.
+    verify : int
+        Speeds of the eigenvalue-only check below the result (0: none).
+    """
+
+    tol: float = 1e-6
+    all_crossings: bool = False
+    verify: int = 0
+    scan_ratio: float | None = None
+    max_splits: int | None = None
+    dip_margin: float | None = None
+    min_split: float | None = None
+    max_iter: int | None = None
+
+    def resolved(self) -> "SearchSettings":
+        return SearchSettings(self.tol, self.all_crossings, int(self.verify),
+                              SCAN_RATIO if self.scan_ratio is None else self.scan_ratio,
+                              MAX_SPLITS if self.max_splits is None else self.max_splits,
+                              DIP_MARGIN if self.dip_margin is None else self.dip_margin,
+                              MIN_SPLIT if self.min_split is None else self.min_split,
+                              MAX_ITER if self.max_iter is None else self.max_iter)
+
+
+@dataclass
+class Found:
+    """A physical eigenvalue crossing Re p = 0 (before labelling).
+
+    Attributes
+    ----------
+    speed : float
+        m/s.
+    eigenvalue : complex
+        At the crossing: i omega for a Hopf crossing, 0 for a divergence.
+    derivative : complex
+        dp/dV there, 1/s per m/s.
+    direction : str
+        ``"destabilising"`` or ``"stabilising"``.
+    vector : ndarray (S,) complex
+        The eigenvector of A at ``sample_speed``, whose eigenvalue is ``sample_eigenvalue``.
+    """
+
+    speed: float
+    eigenvalue: complex
+    derivative: complex
+    direction: str
+    vector: np.ndarray = field(repr=False)
+    sample_speed: float = 0.0
+    sample_eigenvalue: complex = 0j
+
+    @property
+    def kind(self) -> str:
+        return "hopf" if self.eigenvalue.imag != 0 else "divergence"
+
+
+@dataclass
+class SystemSearch:
+    """The result of the search for one system.
+
+    Attributes
+    ----------
+    status : str
+        ``"ok"``, ``"stable-in-range"``, ``"unstable-at-low-end"`` or ``"error: ..."``.
+    crossings : list of Found
+        By speed.
+    unstable_at_low_end : list of (complex, ndarray)
+        Unstable physical eigenvalues at vmin (Im p >= 0) and their eigenvectors, most unstable first.
+    evaluations : int
+        Eigen-analyses spent (those of the verification included).
+    verification : int
+        Of them, the eigenvalue-only checks of the verification grid.
+    doubtful : bool
+        A sample's counted cluster was ambiguous.
+    """
+
+    status: str = "stable-in-range"
+    crossings: list = field(default_factory=list)
+    unstable_at_low_end: list = field(default_factory=list)
+    evaluations: int = 0
+    verification: int = 0
+    doubtful: bool = False
+    low_speed: float = 0.0
+
+    @property
+    def critical(self) -> Found | None:
+        """The first destabilising crossing (None unless ``status == "ok"``)."""
+        if self.status != "ok":
+            return None
+        return next((c for c in self.crossings if c.direction == "destabilising"), None)
+
+
+# ----------------------------------------------------------------------------- samples
+class _Sample:
+    """One system's eigen-analysis at one speed: every eigenvalue, with ``valid`` marking the
+    physical ones with Im p >= 0 (the member of a pair that is tracked)."""
+
+    __slots__ = ("speed", "ev", "d", "vec", "valid", "g")
+
+    def __init__(self, speed, ev, d, vec, valid, g):
+        self.speed, self.ev, self.d, self.vec, self.valid, self.g = speed, ev, d, vec, valid, g
+
+
+class _Stack:
+    """Samples of several systems side by side (arrays with a leading system axis)."""
+
+    __slots__ = ("speed", "ev", "d", "vec", "valid", "g")
+
+    def __init__(self, rows: list):
+        if len(rows) == 1:
+            r = rows[0]
+            self.speed = np.array([r.speed])
+            self.ev, self.d, self.vec, self.valid = r.ev[None], r.d[None], r.vec[None], r.valid[None]
+            self.g = np.array([r.g])
+        else:
+            self.speed = np.array([r.speed for r in rows])
+            self.ev = np.stack([r.ev for r in rows])
+            self.d = np.stack([r.d for r in rows])
+            self.vec = np.stack([r.vec for r in rows])
+            self.valid = np.stack([r.valid for r in rows])
+            self.g = np.array([r.g for r in rows])
+
+
+class _Engine:
+    """Eigen-analyses of a family's systems, counted per system."""
+
+    def __init__(self, family):
+        self.family = family
+        self.count = np.zeros(family.systems, dtype=int)
+        self.doubt = np.zeros(family.systems, dtype=bool)
+
+    def analyse(self, idx, speed) -> list[_Sample]:
+        idx = np.asarray(idx, dtype=int)
+        speed = np.asarray(speed, dtype=float)
+        np.add.at(self.count, idx, 1)
+        w, vr, vl = eig_stack(self.family.state_matrices(speed, idx))
+        d = eigenvalue_derivatives(self.family.derivatives(speed, idx), w, vr, vl)
+        valid = w.imag >= 0
+        if self.family.cluster:
+            inside, ambiguous = cluster_mask(w, self.family.cluster)
+            valid &= ~inside
+            self.doubt[idx[ambiguous]] = True
+        g = np.where(valid, margins(w), -np.inf).max(axis=1, initial=-np.inf)
+        return [_Sample(float(speed[t]), w[t], d[t], vr[t], valid[t], float(g[t])) for t in range(idx.size)]
+
+    def max_margin(self, idx, speed) -> np.ndarray:
+        """g = max (Re p - NEUTRAL_TOL |p|) over the physical eigenvalues (eigenvalues only)."""
+        idx = np.asarray(idx, dtype=int)
+        np.add.at(self.count, idx, 1)
+        w = eigvals_stack(self.family.state_matrices(np.asarray(speed, dtype=float), idx))
+        phys = np.ones(w.shape, dtype=bool)
+        if self.family.cluster:
+            inside, ambiguous = cluster_mask(w, self.family.cluster)
+            phys = ~inside
+            self.doubt[idx[ambiguous]] = True
+        return np.where(phys, margins(w), -np.inf).max(axis=1, initial=-np.inf)
+
+
+def _crossing(s: _Sample, k: int, speed: float, step: float, direction: str = "destabilising") -> Found:
+    p, d = complex(s.ev[k]), complex(s.d[k])
+    p_c = complex(0.0, p.imag + d.imag * step) if is_hopf(p) else 0j
+    return Found(float(speed), p_c, d, direction, s.vec[:, k], s.speed, p)
+
+
+# ----------------------------------------------------------------------------- steps
+def _dip_splits(a: _Stack, b: _Stack, ia, ib, ok, splits, st: SearchSettings) -> np.ndarray:
+    """Speed at which to split each interval [a, b] (NaN: no dip), step 3."""
+    rows = np.arange(a.speed.size)[:, None]
+    pa, pb = a.ev[rows, ia], b.ev[rows, ib]
+    ra, rb = pa.real, pb.real
+    band = NEUTRAL_TOL * np.maximum(np.abs(pa), np.abs(pb))
+    va, vb = a.speed[:, None], b.speed[:, None]
+    top, where, interior = hermite_interior_max(va, vb, ra, rb, a.d.real[rows, ia], b.d.real[rows, ib])
+    smaller = np.minimum(-ra, -rb)
+    near = interior & (top > -st.dip_margin * smaller)
+    cand = ok & (ra < -band) & (rb < -band) & ((top > band) | near) & ((vb - va) > st.min_split * vb)
+    score = np.where(cand, np.where(top > band, top - band, top + st.dip_margin * smaller), -np.inf)
+    k = np.argmax(score, axis=1)
+    r = rows[:, 0]
+    at = where[r, k]
+    has = cand[r, k] & (splits < st.max_splits) & (a.speed < at) & (at < b.speed)
+    return np.where(has, at, np.nan)
+
+
+def _locate(eng: _Engine, idx, a: list, b: list, st: SearchSettings) -> list:
+    """The loss of stability inside each bracket [a, b] with g(a) <= 0 < g(b), step 4: a root of g
+    by Newton on the crossing eigenvalue's margin; a Found per bracket, or None without convergence."""
+    tol = st.tol
+    sa, sb = _Stack(a), _Stack(b)
+    q = len(a)
+    rows = np.arange(q)
+    lo, hi = sa.speed.copy(), sb.speed.copy()
+    mb = np.where(sb.valid, margins(sb.ev), -np.inf)
+    kb = np.argmax(mb, axis=1)
+    ga, gb = sa.g, mb[rows, kb]
+    # starting point: secant of g, improved by Newton from the unstable end, replaced by the root of
+    # the crossing mode's Hermite interpolant when that is inside the bracket
+    v = lo + ga / (ga - gb) * (hi - lo)
+    db = sb.d.real[rows, kb]
+    good = (db > 0) & np.isfinite(db)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.where(good, np.maximum(v, hi - gb / np.where(good, db, 1.0)), v)
+    v = np.where((lo < v) & (v < hi), v, 0.5 * (lo + hi))
+    ia, ib, okp = pair_modes(sa.ev, sa.d, sa.valid, sb.ev, sb.d, sb.valid, sb.speed - sa.speed)
+    hit = okp & (ib == kb[:, None])
+    ja = ia[rows, np.argmax(hit, axis=1)]
+    ma = margins(sa.ev[rows, ja])
+    dja = sa.d.real[rows, ja]
+    usable = hit.any(axis=1) & (ma <= 0) & np.isfinite(dja) & np.isfinite(db)
+    if usable.any():
+        vh = hermite_bracket_root(lo, hi, ma, gb, dja, db)
+        v = np.where(usable & (lo < vh) & (vh < hi), vh, v)
+    best = list(b)                      # per bracket: the unstable end and its most unstable eigenvalue
+    kbest = kb.tolist()
+    newton = [None] * q
+    out: list = [None] * q
+    todo = list(range(q))
+    v = v.tolist()
+    lo, hi = lo.tolist(), hi.tolist()
+    for _ in range(st.max_iter):
+        if not todo:
+            break
+        samples = eng.analyse(idx[todo], [v[t] for t in todo])
+        s = _Stack(samples)
+        marg = np.where(s.valid, margins(s.ev), -np.inf)
+        kmax = np.argmax(marg, axis=1)
+        r_ = np.arange(len(todo))
+        g = marg[r_, kmax]
+        ref = np.stack([best[t].vec[:, kbest[t]] for t in todo])
+        overlap = np.abs(np.einsum("qs,qsm->qm", ref.conj(), s.vec)) ** 2 / (
+            np.sum(np.abs(s.vec) ** 2, axis=1) * np.sum(np.abs(ref) ** 2, axis=1)[:, None])
+        k = np.where(g >= 0, kmax, np.argmax(np.where(s.valid, overlap, -1.0), axis=1))
+        r, dr = marg[r_, k], s.d.real[r_, k]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            steps = np.where((dr != 0) & np.isfinite(dr), -r / np.where(dr != 0, dr, 1.0), np.inf)
+        checks, later = [], []
+        for u, t in enumerate(todo):
+            vt, gt, step = v[t], float(g[u]), float(steps[u])
+            if gt <= 0:
+                lo[t] = vt
+            else:
+                hi[t], best[t], kbest[t] = vt, samples[u], int(kmax[u])
+            inside = lo[t] < vt + step < hi[t] or step == 0
+            if inside and abs(step) <= tol * vt:
+                v_c = vt + step
+                delta = 0.5 * tol * v_c
+                checks.append((u, t, v_c, step, v_c + delta if gt <= 0 else v_c - delta, gt <= 0, inside))
+            else:
+                later.append((u, t, step, inside))
+        if checks:
+            g_other = eng.max_margin(idx[[c[1] for c in checks]], [c[4] for c in checks])
+            for (u, t, v_c, step, other, stable, inside), go in zip(checks, g_other.tolist()):
+                if stable != (go <= 0):       # g changes sign between v and other: done
+                    out[t] = _crossing(samples[u], int(k[u]), v_c, step)
+                    continue
+                if go <= 0:
+                    lo[t] = other
+                else:
+                    hi[t] = other
+                later.append((u, t, step, inside))
+        nxt = []
+        for u, t, step, inside in sorted(later, key=lambda x: x[0]):
+            if hi[t] - lo[t] <= tol * hi[t]:
+                out[t] = _crossing(best[t], kbest[t], 0.5 * (lo[t] + hi[t]), 0.0)
+                continue
+            # Newton while it stays inside the bracket and its steps at least halve; else bisection
+            if inside and (newton[t] is None or abs(step) <= 0.5 * abs(newton[t])):
+                v[t], newton[t] = v[t] + step, step
+            else:
+                v[t], newton[t] = 0.5 * (lo[t] + hi[t]), None
+            nxt.append(t)
+        todo = nxt
+    return out
+
+
+def _probe_lower(eng: _Engine, idx, a: list, found: list, st: SearchSettings) -> list:
+    """Where a mode rising at a would cross by its linear prediction below 0.95 V_c, look for an
+    earlier sign change of g (up to four rounds); the located crossings, updated."""
+    for _ in range(4):
+        cand = []
+        for t, (s, c) in enumerate(zip(a, found)):
+            if c is None:
+                continue
+            d = s.d.real
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lin = np.where((d > 0) & s.valid, s.speed - margins(s.ev) / d, np.inf)
+            xs = np.sort(lin[(lin > s.speed) & (lin < 0.95 * c.speed)])[:3]
+            if xs.size:
+                cand.append((t, [min(x * (1 + 1e-3) + 1e-12, 0.5 * (x + c.speed)) for x in xs.tolist()]))
+        lower: dict[int, float] = {}
+        for r in range(3):
+            ask = [(t, probes[r]) for t, probes in cand if t not in lower and r < len(probes)]
+            if not ask:
+                break
+            g = eng.max_margin(idx[[t for t, _ in ask]], [x for _, x in ask])
+            for (t, x), gt in zip(ask, g.tolist()):
+                if gt > 0:
+                    lower[t] = x
+        if not lower:
+            break
+        again = sorted(lower)
+        ends = eng.analyse(idx[again], [lower[t] for t in again])
+        new = _locate(eng, idx[again], [a[t] for t in again], ends, st)
+        for t, c in zip(again, new):
+            found[t] = c
+    return found
+
+
+def _tracked(eng: _Engine, items: list, st: SearchSettings) -> list:
+    """Newton on Re p(V) = 0 of tracked modes, step 5: items (system, a, ia, b, ib) with a sign
+    change; a Found each, or None where tracking lost the mode."""
+    tol = st.tol
+    out: list = [None] * len(items)
+    state = []
+    for sys_, a, ia, b, ib in items:
+        p_lo, p_hi = complex(a.ev[ia]), complex(b.ev[ib])
+        d_lo, d_hi = complex(a.d[ia]), complex(b.d[ib])
+        dest = p_lo.real < 0
+        sgn = 1.0 if dest else -1.0
+        v = float(hermite_bracket_root(a.speed, b.speed, sgn * p_lo.real, sgn * p_hi.real, sgn * d_lo.real,
+                                       sgn * d_hi.real))
+        state.append([sys_, a.speed, b.speed, p_lo, p_hi, d_lo, d_hi, dest, v, None])
+    todo = list(range(len(items)))
+    for _ in range(st.max_iter):
+        if not todo:
+            break
+        preds = []
+        for t in todo:
+            _, lo, hi, p_lo, p_hi, d_lo, d_hi, _, v, _ = state[t]
+            ref_v, ref_p, ref_d = (lo, p_lo, d_lo) if abs(v - lo) <= abs(hi - v) else (hi, p_hi, d_hi)
+            pred = ref_p + ref_d * (v - ref_v)
+            preds.append(pred if pred.imag >= 0 else pred.conjugate())
+        samples = eng.analyse(np.array([state[t][0] for t in todo]), [state[t][8] for t in todo])
+        nxt = []
+        for t, s, pred in zip(todo, samples, preds):
+            sys_, lo, hi, p_lo, p_hi, d_lo, d_hi, dest, v, last = state[t]
+            k = int(np.argmin(np.where(s.valid, np.abs(s.ev - pred), np.inf)))
+            p, d = complex(s.ev[k]), complex(s.d[k])
+            r, dr = p.real, d.real
+            if (r < 0) == dest:
+                lo, p_lo, d_lo = v, p, d
+            else:
+                hi, p_hi, d_hi = v, p, d
+            step = -r / dr if dr != 0 and math.isfinite(dr) else math.inf
+            # Newton converges quadratically: with K = |s_k| / s_(k-1)^2 from the last two steps, the
+            # error left after this step is about K s_k^2; accept when that is well below the tolerance
+            converged = (abs(step) <= tol * v or (
+                last is not None and last != 0 and math.isfinite(step) and abs(step) < 0.1 * abs(last)
+                and abs(step) ** 3 / last ** 2 <= 0.1 * tol * v)) and lo <= v + step <= hi
+            last = step
+            if converged or hi - lo <= tol * v:
+                if abs(p.real) > 1e-3 * abs(p) and not converged:
+                    continue    # the tracked eigenvalue is not the one crossing here
+                out[t] = _crossing(s, k, v + step if converged else 0.5 * (lo + hi), step if converged else 0.0,
+                                   "destabilising" if dest else "stabilising")
+                continue
+            v_new = v + step
+            if not (lo < v_new < hi) or abs(step) > 0.5 * (hi - lo):
+                v_new, last = 0.5 * (lo + hi), None   # Newton leaves the bracket or converges slowly
+            state[t] = [sys_, lo, hi, p_lo, p_hi, d_lo, d_hi, dest, v_new, last]
+            nxt.append(t)
+        todo = nxt
+    return out
+
+
+def _unstable_count(s: _Sample) -> int:
+    return int(np.sum(s.valid & (margins(s.ev) > 0)))
+
+
+# ----------------------------------------------------------------------------- the walk
+class _Walk:
+    """One system's way through the speed range."""
+
+    __slots__ = ("system", "samples", "i", "nxt", "splits", "crossings", "first_only", "done", "found")
+
+    def __init__(self, system: int, low: _Sample, first_only: bool):
+        self.system, self.samples, self.i, self.nxt, self.splits = system, [low], 0, 1, 0
+        self.crossings: list = []
+        self.first_only, self.done, self.found = first_only, False, False
+
+
+def _round(eng: _Engine, walks: list, scan: np.ndarray, st: SearchSettings, failed: set) -> None:
+    """One step of every walk: look at its current interval, split it, locate a crossing, or move on."""
+    sa, sb = _Stack([w.samples[w.i] for w in walks]), _Stack([w.samples[w.i + 1] for w in walks])
+    ia, ib, ok = pair_modes(sa.ev, sa.d, sa.valid, sb.ev, sb.d, sb.valid, sb.speed - sa.speed)
+    split = _dip_splits(sa, sb, ia, ib, ok, np.array([w.splits for w in walks]), st)
+    splitting = np.isfinite(split)
+    # the loss of stability: g changes sign (no tracking needed, so modes passing each other cannot hide it)
+    brackets = [t for t, w in enumerate(walks) if not splitting[t] and sa.g[t] <= 0 < sb.g[t]]
+    if brackets:
+        idx = np.array([walks[t].system for t in brackets])
+        lows = [walks[t].samples[walks[t].i] for t in brackets]
+        found = _locate(eng, idx, lows, [walks[t].samples[walks[t].i + 1] for t in brackets], st)
+        found = _probe_lower(eng, idx, lows, found, st)
+        for t, c in zip(brackets, found):
+            if c is None:        # one system's failure never stops the others
+                failed.add(walks[t].system)
+                walks[t].done = True
+                continue
+            walks[t].crossings.append(c)
+            walks[t].found = True
+    requests: list = []        # (walk, speed, position to insert at)
+    if st.all_crossings:
+        _all_crossings(eng, walks, splitting, ia, ib, ok, st, requests)
+    asked = {id(r[0]) for r in requests}
+    for t, w in enumerate(walks):
+        if w.done:
+            continue
+        if splitting[t]:
+            requests.append((w, float(split[t]), w.i + 1))
+            w.splits += 1
+        elif id(w) not in asked:
+            if w.found and w.first_only:
+                w.done = True
+                continue
+            w.i += 1
+            if w.i == len(w.samples) - 1:     # the next scan speed
+                if w.nxt == scan.size:
+                    w.done = True
+                else:
+                    requests.append((w, float(scan[w.nxt]), len(w.samples)))
+                    w.nxt += 1
+    if requests:
+        new = eng.analyse([r[0].system for r in requests], [r[1] for r in requests])
+        for (w, _, at), s in zip(requests, new):
+            w.samples.insert(at, s)
+
+
+def _all_crossings(eng, walks, splitting, ia, ib, ok, st, requests) -> None:
+    """Step 5 for the walks not splitting a dip."""
+    items, owner = [], []
+    for t, w in enumerate(walks):
+        if splitting[t]:
+            continue
+        a, b = w.samples[w.i], w.samples[w.i + 1]
+        for u in np.flatnonzero(ok[t]):
+            i, j = int(ia[t, u]), int(ib[t, u])
+            pa, pb = a.ev[i], b.ev[j]
+            if abs(pa.real) <= NEUTRAL_TOL * abs(pa) or abs(pb.real) <= NEUTRAL_TOL * abs(pb) \
+                    or (pa.real < 0) == (pb.real < 0):
+                continue
+            items.append((w.system, a, i, b, j))
+            owner.append(t)
+    located = _tracked(eng, items, st) if items else []
+    here: dict[int, list] = {}
+    for t, c in zip(owner, located):
+        w = walks[t]
+        a, b = w.samples[w.i], w.samples[w.i + 1]
+        if c is None or not a.speed <= c.speed <= b.speed:
+            continue    # tracking lost the mode here
+        mine = here.setdefault(t, [])
+        if not any(abs(c.speed - x.speed) <= 1e3 * st.tol * c.speed and c.direction == x.direction
+                   for x in w.crossings + mine):
+            mine.append(c)
+    for t, w in enumerate(walks):
+        if splitting[t]:
+            continue
+        a, b = w.samples[w.i], w.samples[w.i + 1]
+        mine = here.get(t, [])
+        # the number of unstable eigenvalues must change by what was found; if not, tracking over this
+        # interval is not trustworthy: split it and look at both halves
+        change = _unstable_count(b) - _unstable_count(a)
+        net = sum(1 if c.direction == "destabilising" else -1 for c in mine)
+        net += sum(1 for c in w.crossings if a.speed <= c.speed <= b.speed and c.direction == "destabilising"
+                   and c not in mine)
+        if net != change and w.splits < 4 * st.max_splits and (b.speed - a.speed) > st.min_split * b.speed:
+            w.crossings = [c for c in w.crossings if not a.speed <= c.speed <= b.speed]
+            w.found = False
+            requests.append((w, math.sqrt(a.speed * b.speed), w.i + 1))
+            w.splits += 1
+            continue
+        w.crossings += mine
+
+
+def _verify(eng: _Engine, walks: list, results: list, vmin: float, vmax: float, st: SearchSettings,
+            failed: set) -> None:
+    """Step 6: max Re p at ``verify`` speeds below each result; the search resumes from an instability found."""
+    n = st.verify
+    todo = list(walks)
+    for _ in range(VERIFY_ROUNDS):
+        if not todo:
+            break
+        grids = []
+        for w in todo:
+            first = next((c for c in sorted(w.crossings, key=lambda c: c.speed)
+                          if c.direction == "destabilising"), None)
+            grids.append(np.geomspace(vmin, first.speed if first else vmax, n + 2)[1:-1])
+        idx = np.repeat([w.system for w in todo], n)
+        g = eng.max_margin(idx, np.concatenate(grids)).reshape(len(todo), n)
+        for w in todo:
+            results[w.system].verification += n
+        hits = []
+        for t, w in enumerate(todo):
+            j = np.flatnonzero(g[t] > 0)
+            if j.size:
+                j = int(j[0])
+                hits.append((w, float(grids[t][j - 1]) if j else vmin, float(grids[t][j])))
+        if not hits:
+            break
+        ends = eng.analyse([w.system for w, _, _ in hits] * 2, [x for _, x, _ in hits] + [y for _, _, y in hits])
+        lows, highs = ends[:len(hits)], ends[len(hits):]
+        go = [t for t in range(len(hits)) if lows[t].g <= 0 < highs[t].g]
+        if not go:
+            break
+        idx = np.array([hits[t][0].system for t in go])
+        found = _locate(eng, idx, [lows[t] for t in go], [highs[t] for t in go], st)
+        todo = []
+        for t, c in zip(go, found):
+            w = hits[t][0]
+            if c is None:
+                failed.add(w.system)
+                continue
+            w.crossings.append(c)
+            todo.append(w)
+
+
+def search(family, vmin: float, vmax: float, settings: SearchSettings | None = None) -> list[SystemSearch]:
+    """The critical speed in [vmin, vmax] of every system of a family of state matrices.
+
+    Parameters
+    ----------
+    family : InverseSpeedFamily (or a family with its interface)
+    vmin, vmax : float
+        The speed range, m/s (checked by the caller: :func:`railstab.analysis.critical.check_range`).
+    settings : SearchSettings, optional
+
+    Returns
+    -------
+    list of SystemSearch
+        One per system of the family.
+    """
+    st = (settings or SearchSettings()).resolved()
+    npts = family.systems
+    eng = _Engine(family)
+    results = [SystemSearch(low_speed=vmin) for _ in range(npts)]
+    if npts == 0:
+        return results
+    scan = scan_speeds(vmin, vmax, st.scan_ratio)
+    low = eng.analyse(np.arange(npts), np.full(npts, vmin))
+    walks = []
+    for i, s in enumerate(low):
+        top = float(np.max(np.abs(s.ev), initial=0.0))
+        if not top <= MAX_EIGENVALUE:
+            results[i].status = (f"error: eigenvalues up to {top:.3g} 1/s at {vmin:g} m/s: the range starts too "
+                                 f"low, or masses, stiffnesses or dimensions of the model are out of any physical "
+                                 f"range (a railway vehicle's are below {MAX_EIGENVALUE:g} 1/s)")
+            continue
+        bad = np.flatnonzero(s.valid & (margins(s.ev) > 0))
+        bad = bad[np.argsort(-s.ev.real[bad], kind="stable")]
+        results[i].unstable_at_low_end = [(complex(s.ev[j]), s.vec[:, j]) for j in bad]
+        if bad.size and not st.all_crossings:
+            results[i].status = "unstable-at-low-end"
+            continue
+        walks.append(_Walk(i, s, first_only=not st.all_crossings and not bad.size))
+    active = list(walks)
+    failed: set[int] = set()
+    # the right end of the first interval (the scan is evaluated lazily, upwards)
+    if active:
+        nxt = eng.analyse([w.system for w in active], np.full(len(active), scan[1]))
+        for w, s in zip(active, nxt):
+            w.samples.append(s)
+            w.nxt = 2
+    while active:
+        _round(eng, active, scan, st, failed)
+        active = [w for w in active if not w.done]
+    if st.verify:
+        checked = [w for w in walks if w.system not in failed and not results[w.system].unstable_at_low_end]
+        _verify(eng, checked, results, vmin, vmax, st, failed)
+    for w in walks:
+        r = results[w.system]
+        if w.system in failed:
+            r.status = "error: the crossing could not be located (no convergence)"
+            continue
+        r.crossings = sorted(w.crossings, key=lambda c: c.speed)
+        if r.unstable_at_low_end:
+            r.status = "unstable-at-low-end"
+        elif any(c.direction == "destabilising" for c in r.crossings):
+            r.status = "ok"
+    for i, r in enumerate(results):
+        r.evaluations = int(eng.count[i])
+        r.doubtful = bool(eng.doubt[i])
+    return results

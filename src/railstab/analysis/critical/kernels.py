@@ -1,0 +1,137 @@
+"""The numerical pieces of the critical-speed search, each once, on arrays of any shape.
+
+* :func:`scan_speeds` -- the coarse scan, geometric with a ratio of at most ``ratio``;
+* :func:`hermite_coefficients`, :func:`hermite_interior_max`, :func:`hermite_bracket_root` --
+  the cubic Hermite interpolant of Re p(V) on an interval from the values and derivatives
+  at its ends, its largest value, and a root in a bracket;
+* :func:`pair_modes` -- the same mode at two neighbouring speeds: greedy assignment
+  (cheapest pairs first) on the distance between each eigenvalue and the other end's
+  first-order prediction p + dp/dV dV.
+
+Every function works element-wise on NumPy arrays (one entry per system, mode or interval);
+the search (:mod:`railstab.analysis.critical.engine`) calls them for one system or many alike.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["scan_speeds", "hermite_coefficients", "hermite_interior_max", "hermite_bracket_root", "pair_modes"]
+
+
+def scan_speeds(vmin: float, vmax: float, ratio: float = 2.0) -> np.ndarray:
+    """Speeds from vmin to vmax (m/s), geometric with neighbouring ratios of at most ``ratio``
+    (at least three, the ends exact)."""
+    n = max(3, int(math.ceil(math.log(vmax / vmin) / math.log(ratio))) + 1)
+    span = vmax / vmin
+    return np.array([vmin] + [vmin * span ** (k / (n - 1)) for k in range(1, n - 1)] + [vmax])
+
+
+def hermite_coefficients(v0, v1, r0, r1, d0, d1):
+    """Coefficients (c0, c1, c2, c3) of the cubic Hermite interpolant r(t) = c0 + c1 t + c2 t^2 + c3 t^3,
+    t = (v - v0) / (v1 - v0) in [0, 1], of the values r0, r1 and derivatives d0, d1 (per m/s) at v0, v1."""
+    h = v1 - v0
+    m0, m1 = d0 * h, d1 * h
+    c2 = 3.0 * (r1 - r0) - 2.0 * m0 - m1
+    c3 = 2.0 * (r0 - r1) + m0 + m1
+    return r0, m0, c2, c3
+
+
+def hermite_interior_max(v0, v1, r0, r1, d0, d1):
+    """The largest value of the cubic Hermite interpolant on [v0, v1], where it is reached, and
+    whether that is inside the interval (not at an end).
+
+    The interpolant's derivative is a quadratic, solved in closed form; of equal values the
+    first of (v0, v1, the two stationary points) is taken.
+
+    Returns
+    -------
+    top, where : ndarray
+        The maximum and its speed.
+    interior : ndarray of bool
+    """
+    c0, c1, c2, c3 = hermite_coefficients(v0, v1, r0, r1, d0, d1)
+    qa, qb, qc = 3.0 * c3, 2.0 * c2, c1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disc = qb * qb - 4.0 * qa * qc
+        sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
+        quad = qa != 0
+        t2 = np.where(quad, (-qb + sq) / (2.0 * qa), np.where(qb != 0, -qc / qb, np.nan))
+        t3 = np.where(quad, (-qb - sq) / (2.0 * qa), np.nan)
+    zero = np.zeros(np.shape(t2))
+    ts = np.stack([zero, zero + 1.0, t2, t3])
+    inside = (ts >= 0.0) & (ts <= 1.0)
+    vals = np.where(inside, c0 + ts * (c1 + ts * (c2 + ts * c3)), -np.inf)
+    k = np.argmax(vals, axis=0)
+    best = np.take_along_axis(vals, k[None], axis=0)[0]
+    t = np.take_along_axis(np.where(inside, ts, 0.0), k[None], axis=0)[0]
+    return best, v0 + t * (v1 - v0), (t > 0.0) & (t < 1.0)
+
+
+def hermite_bracket_root(v0, v1, r0, r1, d0, d1, steps: int = 48):
+    """A root in [v0, v1] of the cubic Hermite interpolant of (r0, d0) and (r1, d1), r0 <= 0 < r1,
+    by bisection on the cubic (element-wise)."""
+    c0, c1, c2, c3 = hermite_coefficients(v0, v1, r0, r1, d0, d1)
+    lo = np.zeros(np.shape(v0))
+    hi = lo + 1.0
+    for _ in range(steps):
+        t = 0.5 * (lo + hi)
+        up = c0 + t * (c1 + t * (c2 + t * c3)) > 0
+        hi, lo = np.where(up, t, hi), np.where(up, lo, t)
+    return v0 + 0.5 * (lo + hi) * (v1 - v0)
+
+
+def pair_modes(ev_a, d_a, valid_a, ev_b, d_b, valid_b, dv):
+    """Pairs (i at a, j at b) of the same mode at two speeds, for each system of a stack.
+
+    The cost of a pair is |p_i + p'_i dV - q_j| + |p_i - (q_j - q'_j dV)|, relative to |q_j|;
+    pairs are taken cheapest first (ties in index order), each eigenvalue once, among the
+    ``valid`` ones.  When every row's cheapest column is a different one (the usual case),
+    that is the greedy result at once.
+
+    Parameters
+    ----------
+    ev_a, d_a, ev_b, d_b : ndarray (K, m) complex
+        Eigenvalues and their derivatives dp/dV at the two speeds.
+    valid_a, valid_b : ndarray (K, m) bool
+    dv : ndarray (K,)
+        Speed step from a to b.
+
+    Returns
+    -------
+    ia, ib : ndarray (K, m) of int
+    ok : ndarray (K, m) of bool
+        Pair t of system s is (ia[s, t], ib[s, t]) where ok[s, t].
+    """
+    k, m = ev_a.shape
+    mb = ev_b.shape[1]
+    pred_a = (ev_a + d_a * dv[:, None])[:, :, None]
+    pred_b = (ev_b - d_b * dv[:, None])[:, None, :]
+    cost = np.abs(pred_a - ev_b[:, None, :]) + np.abs(ev_a[:, :, None] - pred_b)
+    cost = cost / (np.abs(ev_b)[:, None, :] + 1e-300)
+    cost[~(valid_a[:, :, None] & valid_b[:, None, :])] = np.inf
+    ia = np.broadcast_to(np.arange(m), (k, m)).copy()
+    ib = np.argmin(cost, axis=2)
+    ok = valid_a.copy()
+    if m == 0 or mb == 0:
+        return ia, ib, ok & False
+    # the cheapest columns form a one-to-one pairing (equal numbers of valid eigenvalues at both ends)
+    same = ok.sum(axis=1) == valid_b.sum(axis=1)
+    taken = np.where(ok, ib, -1 - np.arange(m))
+    srt = np.sort(taken, axis=1)
+    distinct = np.all(srt[:, 1:] != srt[:, :-1], axis=1) if m > 1 else np.ones(k, dtype=bool)
+    slow = np.flatnonzero(~(same & distinct))
+    for s in slow:    # greedy, cheapest first
+        c = cost[s].copy()
+        ia[s], ib[s], ok[s] = 0, 0, False
+        for t in range(min(m, mb)):
+            f = int(np.argmin(c))
+            i, j = divmod(f, mb)
+            if not np.isfinite(c[i, j]):
+                break
+            ia[s, t], ib[s, t], ok[s, t] = i, j, True
+            c[i, :] = np.inf
+            c[:, j] = np.inf
+    return ia, ib, ok

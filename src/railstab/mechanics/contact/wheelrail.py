@@ -1,0 +1,142 @@
+"""The wheel-rail contact of a wheelset on straight track, with its creep law, and gravitational stiffness.
+
+Kinematics of wheel J (J = +1 the left wheel, at y = +s; J = -1 the right), for a wheelset
+with coordinates x, y, spin phi (-phi' is the deviation of the spin rate from V / r) and yaw
+psi, rolling on a cone of conicity lambda (rolling radius r_J = r + J lambda y): the slip
+velocity of the wheel's material point at the contact, in the wheelset's frame,
+
+    v_x = x' - J s psi' + r phi' - J lambda y V / r + J lambda y phi'
+    v_y = y' cos psi - (V + x') sin psi
+
+gives the creepages eps = v / V.  A creep law (:class:`LinearCreep`: Kalker's linear theory,
+spin neglected, F_x = -f11 eps_x, F_y = -f22 eps_y) gives the forces on the wheel, and their
+virtual power on the wheelset, Q = F_x dv_x/dq' + F_y dv_y/dq', the generalized forces
+(f = -Q on the left-hand side).  At the reference state
+
+    dQ/dq' = -(f11 g_x g_x^T + f22 g_y g_y^T) / V,   g_x = (x: 1, phi: r, psi: -J s),  g_y = (y: 1)
+    dQ/dq  = J f11 lambda / r g_x e_y^T + f22 g_y e_psi^T
+
+(summed over both wheels): the paper's F = F1 / V and K (``docs/conventions.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+import numpy as np
+
+from ..laws import Element, Term, _get, body_coordinates
+
+__all__ = ["LinearCreep", "WheelRailContact", "GravitationalStiffness"]
+
+
+class LinearCreep:
+    """Kalker's linear creep law, spin neglected: F_x = -f11 eps_x, F_y = -f22 eps_y (N).
+
+    Parameters
+    ----------
+    f11, f22 : float
+        Longitudinal and lateral creep coefficients of one wheel, N.
+    """
+
+    def __init__(self, f11: float, f22: float):
+        self.f11, self.f22 = f11, f22
+
+    def forces(self, eps_x, eps_y):
+        """(F_x, F_y), N."""
+        return -self.f11 * eps_x, -self.f22 * eps_y
+
+
+class WheelRailContact(Element):
+    """Both wheels of a wheelset on the rails, with a creep law (default: the wheelset's linear one)."""
+
+    def __init__(self, wheelset, index: Mapping[str, int], law: LinearCreep | None = None):
+        self.wheelset, self.key = wheelset, wheelset.key
+        self.index = body_coordinates(wheelset, index)
+        self.law = law or LinearCreep(wheelset.f11, wheelset.f22)
+        self.local = {d: k for k, d in enumerate(wheelset.dofs)}
+
+    def terms(self) -> list[Term]:
+        w, at = self.wheelset, self.local
+        r, s = w.rolling_radius, w.half_contact_distance
+        m = len(w.dofs)
+        jx, jy, jphi, jpsi = (at.get(d) for d in ("x", "y", "spin", "yaw"))
+        f11_damping, f22_damping = np.zeros((m, m)), np.zeros((m, m))
+        lateral_creep, yaw_creep = np.zeros((m, m)), np.zeros((m, m))
+        for sign in (+1.0, -1.0):
+            gx = np.zeros(m)
+            if jx is not None:
+                gx[jx] = 1.0
+            if jphi is not None:
+                gx[jphi] = r
+            if jpsi is not None:
+                gx[jpsi] = -sign * s
+            gy = np.zeros(m)
+            if jy is not None:
+                gy[jy] = 1.0
+            f11_damping += np.outer(gx, gx)
+            f22_damping += np.outer(gy, gy)
+            if jy is not None:          # eps_x = ... - J lambda y / r: f11 lambda / r times this
+                lateral_creep[:, jy] += -sign * gx
+            if jpsi is not None:        # eps_y = ... - psi: f22 times this
+                yaw_creep[:, jpsi] += -gy
+        idx = self.index
+        out = [Term("creep_damping", self.key, ("f11",), _get("f11"), idx, f11_damping),
+               Term("creep_damping", self.key, ("f22",), _get("f22"), idx, f22_damping)]
+        if jy is not None:
+            out.append(Term("creep_stiffness", self.key, ("f11", "conicity"),
+                            lambda v, _r=r: v["f11"] * v["conicity"] / _r, idx, lateral_creep))
+        if jpsi is not None:
+            out.append(Term("creep_stiffness", self.key, ("f22",), _get("f22"), idx, yaw_creep))
+        return out
+
+    def forces(self, q, qd, speed):
+        w, at = self.wheelset, self.local
+        r, s, lam = w.rolling_radius, w.half_contact_distance, w.conicity
+
+        def get(vec, dof):
+            k = at.get(dof)
+            return 0.0 if k is None else vec[k]
+
+        y, psi = get(q, "y"), get(q, "yaw")
+        xd, yd, phid, psid = (get(qd, d) for d in ("x", "y", "spin", "yaw"))
+        f = np.zeros(len(w.dofs))
+        for sign in (+1.0, -1.0):
+            v_x = xd - sign * s * psid + r * phid - sign * lam * y * speed / r + sign * lam * y * phid
+            v_y = yd * math.cos(psi) - (speed + xd) * math.sin(psi)
+            fx, fy = self.law.forces(v_x / speed, v_y / speed)
+            # d v_x / d q' and d v_y / d q': the directions the forces do work along
+            for dof, gx, gy in (("x", 1.0, -math.sin(psi)), ("y", 0.0, math.cos(psi)),
+                                ("spin", r + sign * lam * y, 0.0), ("yaw", -sign * s, 0.0)):
+                k = at.get(dof)
+                if k is not None:
+                    f[k] -= fx * gx + fy * gy
+        return f
+
+
+class GravitationalStiffness(Element):
+    """The gravitational stiffness of a wheelset, given as numbers: f = k_lat y e_y + k_yaw psi e_psi
+    (the sign is the user's: positive restores)."""
+
+    def __init__(self, wheelset, index: Mapping[str, int]):
+        self.wheelset, self.key = wheelset, wheelset.key
+        self.index = body_coordinates(wheelset, index)
+        self.local = {d: k for k, d in enumerate(wheelset.dofs)}
+
+    def terms(self) -> list[Term]:
+        out = []
+        for dof, name in (("y", "gravitational_lateral"), ("yaw", "gravitational_yaw")):
+            k = self.local.get(dof)
+            if k is not None:
+                out.append(Term("creep_stiffness", self.key, (name,), _get(name), self.index[[k]], np.ones((1, 1))))
+        return out
+
+    def forces(self, q, qd, speed):
+        w = self.wheelset
+        f = np.zeros(len(w.dofs))
+        for dof, k_g in (("y", w.gravitational_lateral), ("yaw", w.gravitational_yaw)):
+            k = self.local.get(dof)
+            if k is not None:
+                f[k] = k_g * q[k]
+        return f

@@ -1,0 +1,253 @@
+"""Element laws: each element's generalized forces f(q, q', V), its constraints, and their linearization.
+
+The equations of motion are written with every element's contribution on the left,
+
+    M q'' + sum_e f_e(q, q', V) + L^T lambda = 0,      g_c(q) = 0,
+
+and their linearization at the reference state (q = 0, q' = 0: centred running on straight
+track) is the paper's
+
+    M q'' + (B + F) q' + (C + K) q + L^T lambda = 0,      L q = 0,
+
+with B + F = sum_e df_e/dq', C + K = sum_e df_e/dq and L = dg/dq.  Every element states its
+linearization as :class:`Term` s, ``coefficient(fields) x block`` on the few coordinates it acts
+on (the coefficient reads scalar fields of the element, the block only its geometry), and its
+constraint rows as :class:`ConstraintRow` s; :mod:`railstab.mechanics.assembly` scatter-adds them.
+The force functions are the elements' own physics (finite rotations, kinematic creepages), and
+the tests check that their derivatives at the reference state are the terms.
+
+The law of an element (see :class:`Element` for the contract):
+
+* :class:`BodyInertia` -- the diagonal mass matrix of a body or wheelset (its kinetic energy);
+* :class:`SpringDamper` -- a linear spring and damper per direction between two body points;
+* :class:`RigidJoint` -- the rigid directions of a connection: constraints g(q) = 0;
+* :class:`LinearConstraint` -- a generic linear constraint sum(coefficient * coordinate) = 0;
+* the wheel-rail contact and the gravitational stiffness (:mod:`railstab.mechanics.contact.wheelrail`).
+"""
+
+from __future__ import annotations
+
+from abc import ABC
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from .kinematics import DIRECTIONS, GROUND, INERTIA_FIELDS, point_displacement, point_jacobian, point_jacobian_at
+
+__all__ = ["Term", "ConstraintRow", "Element", "BodyInertia", "SpringDamper", "RigidJoint", "LinearConstraint",
+           "MATRICES", "body_coordinates"]
+
+#: The matrices terms add to: M, B, C, F1 (F = F1 / V) and K.
+MATRICES = ("mass", "damping", "stiffness", "creep_damping", "creep_stiffness")
+
+
+@dataclass(frozen=True)
+class Term:
+    """One term ``coefficient(fields) * block`` of an assembled matrix, on a few coordinates.
+
+    Attributes
+    ----------
+    matrix : str
+        One of :data:`MATRICES`.
+    element : str
+        The key of the element whose fields the coefficient reads (``connections[NAME]``, ...).
+    fields : tuple of str
+        Those fields: ``mass``, ``yaw_inertia``, ``spin_inertia``, ``conicity``, ``f11``,
+        ``f22``, ``gravitational_lateral``, ``gravitational_yaw``, ``stiffness.DIR``, ``damping.DIR``.
+    coefficient : callable
+        Mapping of field values -> the coefficient (works on arrays of values as well).
+    index : ndarray of int
+        The coordinates (positions in q) of the block's rows and columns.
+    block : ndarray (len(index), len(index))
+        The constant matrix multiplied by the coefficient.
+    """
+
+    matrix: str
+    element: str
+    fields: tuple[str, ...]
+    coefficient: Callable[[Mapping[str, Any]], Any]
+    index: np.ndarray = field(repr=False)
+    block: np.ndarray = field(repr=False)
+
+    def pattern(self, n: int) -> np.ndarray:
+        """The block as a dense n x n matrix."""
+        out = np.zeros((n, n))
+        out[np.ix_(self.index, self.index)] = self.block
+        return out
+
+
+@dataclass(frozen=True)
+class ConstraintRow:
+    """One row of L: ``values`` on the coordinates ``index``, named ``CONNECTION.DIRECTION`` or a
+    constraint's name."""
+
+    name: str
+    element: str
+    index: np.ndarray = field(repr=False)
+    values: np.ndarray = field(repr=False)
+
+    def dense(self, n: int) -> np.ndarray:
+        out = np.zeros(n)
+        np.add.at(out, self.index, self.values)
+        return out
+
+
+def _get(name):
+    return lambda v: v[name]
+
+
+def body_coordinates(body, index: Mapping[str, int]) -> np.ndarray:
+    """Positions in q of a body's coordinates (in its dof order); none for the ground."""
+    if body is None:
+        return np.zeros(0, dtype=int)
+    return np.array([index[f"{body.name}.{d}"] for d in body.dofs], dtype=int)
+
+
+class Element(ABC):
+    """The law of one element, bound to the coordinates it acts on.
+
+    Contract (every method works on the element's own coordinates, in the order of
+    :attr:`index`; vectors are local):
+
+    * :attr:`key` -- the element's key (``connections[NAME]``), which its terms read;
+    * :meth:`terms` -- the linearization at the reference state as :class:`Term` s;
+    * :meth:`forces` ``(q, qd, speed)`` -- the generalized forces on the left-hand side of the
+      equations of motion (minus the applied forces), whose derivatives at the reference state
+      are the terms of B, F, C and K (:meth:`Term` ``coefficient x block``; F1 = V dF/dq');
+    * :meth:`rows` and :meth:`residual` ``(q)`` -- for constraints, the rows of L and the constraint
+      functions g(q), whose derivative at the reference state are the rows.
+
+    An element without forces returns zeros; one without constraints has no rows.
+    """
+
+    key: str = ""
+    index: np.ndarray = np.zeros(0, dtype=int)
+
+    def terms(self) -> list[Term]:
+        return []
+
+    def forces(self, q: np.ndarray, qd: np.ndarray, speed: float) -> np.ndarray:
+        return np.zeros(self.index.size)
+
+    def rows(self) -> list[ConstraintRow]:
+        return []
+
+    def residual(self, q: np.ndarray) -> np.ndarray:
+        return np.zeros(0)
+
+
+class BodyInertia(Element):
+    """The inertia of a body or wheelset: M = diag(mass, mass, spin inertia, yaw inertia) on its
+    coordinates (they are at its centre of mass), the Hessian of T = 1/2 sum m_d q_d'^2."""
+
+    def __init__(self, body, index: Mapping[str, int]):
+        self.body, self.key = body, body.key
+        self.index = body_coordinates(body, index)
+
+    def terms(self) -> list[Term]:
+        by_field: dict[str, list[int]] = {}
+        for k, dof in enumerate(self.body.dofs):
+            by_field.setdefault(INERTIA_FIELDS[dof], []).append(k)
+        out = []
+        for name, local in by_field.items():
+            idx = self.index[local]
+            out.append(Term("mass", self.key, (name,), _get(name), idx, np.eye(len(local))))
+        return out
+
+    def kinetic_energy(self, qd: np.ndarray) -> float:
+        """T = 1/2 sum m_d q_d'^2, J."""
+        m = np.array([self.body.inertia(d) for d in self.body.dofs])
+        return 0.5 * float(m @ (qd * qd))
+
+
+class _Connection(Element):
+    """What spring-dampers and rigid joints share: the relative displacement of two body points."""
+
+    def __init__(self, connection, bodies: Mapping[str, Any], index: Mapping[str, int]):
+        self.connection, self.key = connection, connection.key
+        ends = [None if b == GROUND else bodies[b] for b in connection.between]
+        self.ends = ends
+        idx = [body_coordinates(b, index) for b in ends]
+        self.split = idx[0].size
+        self.index = np.concatenate(idx)
+        # D: the linearized relative displacement (x, y, yaw) of the first point minus the second
+        parts = [point_jacobian(b.dofs, p) if b is not None else np.zeros((3, 0))
+                 for b, p in zip(ends, connection.at)]
+        self.jacobian = np.hstack([parts[0], -parts[1]])
+
+    def _relative(self, q: np.ndarray):
+        """The exact relative displacement of the two points and its derivative at q."""
+        out, jac = np.zeros(3), np.zeros((3, self.index.size))
+        pieces = ((0, self.split, 1.0), (self.split, self.index.size, -1.0))
+        for (start, stop, sign), body, point in zip(pieces, self.ends, self.connection.at):
+            if body is None:
+                continue
+            out += sign * point_displacement(body.dofs, point, q[start:stop])
+            jac[:, start:stop] = sign * point_jacobian_at(body.dofs, point, q[start:stop])
+        return out, jac
+
+
+class SpringDamper(_Connection):
+    """Linear springs and dampers per direction between two body points.
+
+    With r(q) the relative displacement (x, y, yaw) of the points (finite rotations,
+    :func:`railstab.mechanics.kinematics.point_displacement`) and J = dr/dq, the generalized
+    force is f = J^T (k r + c J q') over the elastic directions; at the reference state
+    df/dq = D^T k D = C and df/dq' = D^T c D = B, D = J(0).
+    """
+
+    def terms(self) -> list[Term]:
+        c = self.connection
+        out = []
+        for k, direction in enumerate(DIRECTIONS):
+            if direction in c.rigid:
+                continue
+            row = self.jacobian[k]
+            block = None
+            for table, matrix in ((c.stiffness, "stiffness"), (c.damping, "damping")):
+                if direction in table:
+                    if block is None:
+                        nz = np.flatnonzero(row)
+                        block = np.outer(row[nz], row[nz])
+                    name = f"{matrix}.{direction}"
+                    out.append(Term(matrix, self.key, (name,), _get(name), self.index[nz], block))
+        return out
+
+    def forces(self, q, qd, speed):
+        c = self.connection
+        r, jac = self._relative(q)
+        rate = jac @ qd
+        f = np.zeros(3)
+        for k, direction in enumerate(DIRECTIONS):
+            if direction not in c.rigid:
+                f[k] = c.stiffness.get(direction, 0.0) * r[k] + c.damping.get(direction, 0.0) * rate[k]
+        return jac.T @ f
+
+
+class RigidJoint(_Connection):
+    """The rigid directions of a connection: g(q) = r_d(q) = 0 (finite rotations), rows D_d of L."""
+
+    def rows(self) -> list[ConstraintRow]:
+        c = self.connection
+        return [ConstraintRow(f"{c.name}.{d}", self.key, self.index, self.jacobian[k].copy())
+                for k, d in enumerate(DIRECTIONS) if d in c.rigid]
+
+    def residual(self, q):
+        r, _ = self._relative(q)
+        return np.array([r[k] for k, d in enumerate(DIRECTIONS) if d in self.connection.rigid])
+
+
+class LinearConstraint(Element):
+    """A generic linear constraint g(q) = sum(coefficient * coordinate) = 0: one row of L."""
+
+    def __init__(self, constraint, index: Mapping[str, int]):
+        self.constraint, self.key = constraint, constraint.key
+        self.index = np.array([index[c] for c in constraint.terms], dtype=int)
+        self.values = np.array(list(constraint.terms.values()), dtype=float)
+
+    def rows(self) -> list[ConstraintRow]:
+        return [ConstraintRow(self.constraint.name, self.key, self.index, self.values)]
+
+    def residual(self, q):
+        return np.array([self.values @ q])

@@ -1,0 +1,159 @@
+"""The result of a study: its points and what was computed at each, with summaries and plots."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .store import StudyColumns
+
+__all__ = ["Study", "QUANTITIES"]
+
+#: The main quantity of each kind of study: (column, axis label, factor to the plotted unit).
+QUANTITIES = {"critical_speed": ("critical speed (km/h)", 3.6), "damping_ratio": ("least damping ratio (%)", 100.0)}
+
+
+def _none(x: float):
+    return None if x != x else x
+
+
+@dataclass
+class Study:
+    """Result of :func:`railstab.study.run_study`: parameter values and results at every point.
+
+    Attributes
+    ----------
+    names : list of str
+    points : ndarray (P, d)
+    columns : StudyColumns
+        The results in arrays; :attr:`records` gives them as one dict per point.
+    speed_range : (float, float) or None
+        The range of a critical-speed study, m/s.
+    axes : list of Axis or None
+        For grid studies.
+    quantity : str
+        The main column (``critical_speed`` or ``damping_ratio``).
+    """
+
+    names: list[str]
+    points: np.ndarray
+    columns: StudyColumns
+    speed_range: tuple[float, float] | None
+    axes: list | None = None
+    distributions: list | None = None
+    model_name: str = ""
+    operating_speed: float | None = None
+    evaluated: int = 0
+    indices: dict | None = field(default=None)
+    #: How the points were computed: the parametric fast path, or why the model was rebuilt at every point.
+    path: str = ""
+    quantity: str = "critical_speed"
+    order: tuple = ("critical_speed", "frequency_hz", "label", "status")
+
+    @property
+    def records(self) -> list[dict]:
+        """One dict per point, in point order: the parameter values, the computed columns
+        (None where there is no value), point."""
+        col = self.columns
+        cols = {name: ([_none(x) for x in col.floats[name].tolist()] if name in col.floats else col.text(name))
+                for name in self.order}
+        out = []
+        for i, values in enumerate(self.points.tolist()):
+            rec = dict(zip(self.names, values))
+            rec.update({name: cols[name][i] for name in self.order})
+            rec["point"] = i
+            out.append(rec)
+        return out
+
+    @property
+    def values(self) -> np.ndarray:
+        """The main quantity at every point (SI; NaN where there is none)."""
+        return self.columns.floats[self.quantity].copy()
+
+    @property
+    def critical_speeds(self) -> np.ndarray:
+        """m/s; NaN where there is none (stable in range, unstable at the low end, error)."""
+        return self.columns.floats["critical_speed"].copy()
+
+    @property
+    def statuses(self) -> list[str]:
+        return self.columns.statuses()
+
+    def censored_speeds(self) -> np.ndarray:
+        """Critical speeds with 'stable-in-range' as VMAX and 'unstable-at-low-end' as VMIN (m/s)."""
+        vc = self.critical_speeds
+        for i, s in enumerate(self.statuses):
+            if s == "stable-in-range":
+                vc[i] = self.speed_range[1]
+            elif s == "unstable-at-low-end":
+                vc[i] = self.speed_range[0]
+        return vc
+
+    def summary(self) -> dict:
+        vals = self.values
+        ok = vals[np.isfinite(vals)]
+        counts: dict[str, int] = {}
+        texts = self.columns.texts["status"]
+        codes, number = np.unique(self.columns.codes["status"], return_counts=True)
+        for c, k in zip(codes.tolist(), number.tolist()):
+            key = "error" if texts[c].startswith("error") else texts[c]
+            counts[key] = counts.get(key, 0) + k
+        q = {f"q{int(p * 100):02d}": float(np.quantile(ok, p)) for p in (0.05, 0.25, 0.5, 0.75, 0.95)} if ok.size else {}
+        return {"points": int(self.points.shape[0]), "status": counts,
+                self.quantity: {"min": float(ok.min()) if ok.size else None,
+                                "max": float(ok.max()) if ok.size else None,
+                                "mean": float(ok.mean()) if ok.size else None, **q}}
+
+    def to_dict(self, output=None) -> dict:
+        """The JSON document of ``railstab study --format json`` (the points only without an output file)."""
+        return {"model": self.model_name, "range": None if self.speed_range is None else list(self.speed_range),
+                "parameters": self.names, "quantity": self.quantity, "summary": self.summary(),
+                "indices": self.indices, "output": None if output is None else str(output),
+                "points": [] if output else self.records}
+
+    def plot(self, fig=None):
+        """The main quantity against one parameter; a contour map over two (operating speed marked);
+        histogram and CDF of a sample."""
+        import matplotlib.pyplot as plt
+
+        label, factor = QUANTITIES[self.quantity]
+        vals = self.values * factor
+        marker = self.operating_speed * 3.6 if self.operating_speed and self.quantity == "critical_speed" else None
+        if self.axes and len(self.axes) == 1:
+            fig = fig or plt.figure(figsize=(7, 4.5))
+            ax = fig.add_subplot()
+            ax.plot(self.axes[0].values, vals, "o-")
+            ax.set_xlabel(self.names[0])
+            ax.set_ylabel(label)
+            if marker:
+                ax.axhline(marker, color="C3", ls="--", label="operating speed")
+                ax.legend()
+        elif self.axes and len(self.axes) == 2 and min(len(a.values) for a in self.axes) >= 2:
+            fig = fig or plt.figure(figsize=(7, 5.5))
+            ax = fig.add_subplot()
+            a0, a1 = self.axes
+            z = vals.reshape(len(a0.values), len(a1.values))
+            cs = ax.contourf(a1.values, a0.values, z, levels=15, cmap="viridis")
+            fig.colorbar(cs, ax=ax, label=label)
+            if marker and np.nanmin(z) < marker < np.nanmax(z):
+                c = ax.contour(a1.values, a0.values, z, levels=[marker], colors="C3", linewidths=2)
+                ax.clabel(c, fmt=lambda v: f"operating {v:.0f} km/h")
+            ax.set_xlabel(a1.name)
+            ax.set_ylabel(a0.name)
+        else:
+            fig = fig or plt.figure(figsize=(11, 4.5))
+            ax1, ax2 = fig.subplots(1, 2)
+            ok = vals[np.isfinite(vals)]
+            ax1.hist(ok, bins=max(10, int(np.sqrt(max(ok.size, 1)))), color="C0", alpha=0.8)
+            ax1.set_xlabel(label)
+            ax1.set_ylabel("points")
+            xs = np.sort(ok)
+            ax2.plot(xs, np.arange(1, xs.size + 1) / max(xs.size, 1), color="C0")
+            ax2.set_xlabel(label)
+            ax2.set_ylabel("cumulative probability")
+            if marker:
+                for a in (ax1, ax2):
+                    a.axvline(marker, color="C3", ls="--")
+        fig.suptitle(f"{self.model_name}: {label.split(' (')[0]} over {', '.join(self.names)}")
+        return fig
