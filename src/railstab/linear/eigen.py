@@ -18,7 +18,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import lapack
 
-__all__ = ["eig_lr", "pick_eigenvectors", "eig_stack", "eigvals_stack", "eigenvalue_derivatives", "normalise_shape"]
+__all__ = ["eig_lr", "pick_eigenvectors", "eig_stack", "eig_real_stack", "eigenvector_rows", "eigvals_stack",
+           "eigenvalue_derivatives", "eigenvalue_derivative_rows", "normalise_shape"]
 
 
 def pick_eigenvectors(wi: np.ndarray, v: np.ndarray, columns: np.ndarray) -> np.ndarray:
@@ -101,6 +102,49 @@ def eig_stack(a: np.ndarray, left: bool = True):
     return wr + 1j * wi, _complex_vectors(wi, vr), (_complex_vectors(wi, vl) if left else None)
 
 
+def eig_real_stack(a: np.ndarray):
+    """LAPACK's real storage of the eigen-decomposition of each matrix of a stack (K, S, S):
+    (wr, wi, vr, vl), one ``dgeev`` with left and right vectors per matrix (NaN where it fails)."""
+    k, s = a.shape[0], a.shape[-1]
+    wr, wi = np.empty((k, s)), np.empty((k, s))
+    vr, vl = np.empty((k, s, s)), np.empty((k, s, s))
+    for i in range(k):
+        r, im, lv, rv, info = lapack.dgeev(a[i], compute_vl=1, compute_vr=1)
+        if info != 0:  # pragma: no cover - QR did not converge
+            r = im = np.full(s, np.nan)
+            rv = lv = np.full((s, s), np.nan)
+        wr[i], wi[i], vr[i], vl[i] = r, im, rv, lv
+    return wr, wi, vr, vl
+
+
+def eigenvector_rows(wi: np.ndarray, v: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """Complex eigenvectors (K, m, S), one per row, of the chosen columns (K, m) of LAPACK's real
+    storage v (K, S, S); each chosen column is a real eigenvalue's or the first member (wi > 0) of
+    a pair's, re + i im of columns (j, j+1)."""
+    k, s = v.shape[0], v.shape[-1]
+    cols = np.asarray(columns)
+    vt = np.swapaxes(v, 1, 2)
+    rows = np.arange(k)[:, None]
+    out = vt[rows, cols].astype(complex)
+    pair = wi[rows, cols] > 0
+    if pair.any():
+        nxt = vt[rows, np.minimum(cols + 1, s - 1)]
+        out += 1j * np.where(pair[:, :, None], nxt, 0.0)
+    return out
+
+
+def eigenvalue_derivative_rows(derivative: np.ndarray, vr_rows: np.ndarray, vl_rows: np.ndarray) -> np.ndarray:
+    """dp/dV = w^H A'(V) v / (w^H v) of eigenvectors given as rows (K, m, S), 1/s per m/s.
+
+    Products are taken per matrix and sums along contiguous rows, so each system's derivatives
+    are the same whatever the stack it is in."""
+    x = vr_rows @ np.swapaxes(derivative, 1, 2)          # row j: (A' v_j)^T
+    num = np.sum(vl_rows.conj() * x, axis=-1)
+    den = np.sum(vl_rows.conj() * vr_rows, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return num / den
+
+
 def eigvals_stack(a: np.ndarray) -> np.ndarray:
     """Eigenvalues of each matrix of a stack (K, S, S), one ``dgeev`` without vectors per matrix."""
     k, s = a.shape[0], a.shape[-1]
@@ -116,17 +160,17 @@ def eigenvalue_derivatives(derivative: np.ndarray, w, vr, vl) -> np.ndarray:
 
     Parameters
     ----------
-    derivative : ndarray (..., S, S)
+    derivative : ndarray (S, S) or (K, S, S)
         A'(V) = dA/dV at the speed of the decomposition.
-    w : ndarray (..., S)
+    w : ndarray
         Eigenvalues (unused; for the signature's symmetry with the decompositions).
-    vr, vl : ndarray (..., S, S)
+    vr, vl : ndarray (S, S) or (K, S, S)
         Right and left eigenvectors (columns).
     """
-    num = np.sum(vl.conj() * (derivative @ vr), axis=-2)
-    den = np.sum(vl.conj() * vr, axis=-2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return num / den
+    one = np.ndim(vr) == 2
+    da, r, l_ = (x[None] if one else x for x in (np.asarray(derivative), np.asarray(vr), np.asarray(vl)))
+    out = eigenvalue_derivative_rows(da, np.swapaxes(r, 1, 2), np.swapaxes(l_, 1, 2))
+    return out[0] if one else out
 
 
 def normalise_shape(gamma: np.ndarray) -> np.ndarray:

@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...linear.eigen import eig_stack, eigenvalue_derivatives, eigvals_stack
+from ...linear.eigen import eig_real_stack, eigenvalue_derivative_rows, eigenvector_rows, eigvals_stack
 from ...linear.stability import MAX_EIGENVALUE, NEUTRAL_TOL, cluster_mask, is_hopf, margins
 from .kernels import hermite_bracket_root, hermite_interior_max, pair_modes, scan_speeds
 
@@ -170,37 +170,53 @@ class SystemSearch:
 
 # ----------------------------------------------------------------------------- samples
 class _Sample:
-    """One system's eigen-analysis at one speed: every eigenvalue, with ``valid`` marking the
-    physical ones with Im p >= 0 (the member of a pair that is tracked)."""
+    """One system's eigen-analysis at one speed: its physical eigenvalues with Im p >= 0 (the
+    member of a pair that is tracked), their derivatives dp/dV and eigenvectors (rows)."""
 
-    __slots__ = ("speed", "ev", "d", "vec", "valid", "g")
+    __slots__ = ("speed", "ev", "d", "vec", "g")
 
-    def __init__(self, speed, ev, d, vec, valid, g):
-        self.speed, self.ev, self.d, self.vec, self.valid, self.g = speed, ev, d, vec, valid, g
+    def __init__(self, speed, ev, d, vec, g):
+        self.speed, self.ev, self.d, self.vec, self.g = speed, ev, d, vec, g
 
 
 class _Stack:
-    """Samples of several systems side by side (arrays with a leading system axis)."""
+    """Samples of several systems side by side (a leading system axis; ``valid`` marks the entries
+    of systems with fewer eigenvalues than the widest)."""
 
     __slots__ = ("speed", "ev", "d", "vec", "valid", "g")
 
     def __init__(self, rows: list):
         if len(rows) == 1:
             r = rows[0]
-            self.speed = np.array([r.speed])
-            self.ev, self.d, self.vec, self.valid = r.ev[None], r.d[None], r.vec[None], r.valid[None]
-            self.g = np.array([r.g])
-        else:
-            self.speed = np.array([r.speed for r in rows])
+            self.speed, self.g = np.array([r.speed]), np.array([r.g])
+            self.ev, self.d, self.vec = r.ev[None], r.d[None], r.vec[None]
+            self.valid = np.ones(self.ev.shape, dtype=bool)
+            return
+        self.speed = np.array([r.speed for r in rows])
+        self.g = np.array([r.g for r in rows])
+        sizes = [r.ev.size for r in rows]
+        m = max(sizes)
+        if min(sizes) == m:
             self.ev = np.stack([r.ev for r in rows])
             self.d = np.stack([r.d for r in rows])
             self.vec = np.stack([r.vec for r in rows])
-            self.valid = np.stack([r.valid for r in rows])
-            self.g = np.array([r.g for r in rows])
+            self.valid = np.ones(self.ev.shape, dtype=bool)
+            return
+        k, s = len(rows), rows[0].vec.shape[1]
+        self.ev, self.d = np.zeros((k, m), complex), np.zeros((k, m), complex)
+        self.vec, self.valid = np.zeros((k, m, s), complex), np.zeros((k, m), dtype=bool)
+        for t, r in enumerate(rows):
+            j = r.ev.size
+            self.ev[t, :j], self.d[t, :j], self.vec[t, :j], self.valid[t, :j] = r.ev, r.d, r.vec, True
 
 
 class _Engine:
-    """Eigen-analyses of a family's systems, counted per system."""
+    """Eigen-analyses of a family's systems, counted per system.
+
+    Every quantity of a system is computed by the same operations whatever the other systems of
+    the stack (one ``dgeev`` per matrix, element-wise arithmetic, products per matrix and sums
+    along contiguous rows), so a system's search does not depend on its company.
+    """
 
     def __init__(self, family):
         self.family = family
@@ -211,15 +227,25 @@ class _Engine:
         idx = np.asarray(idx, dtype=int)
         speed = np.asarray(speed, dtype=float)
         np.add.at(self.count, idx, 1)
-        w, vr, vl = eig_stack(self.family.state_matrices(speed, idx))
-        d = eigenvalue_derivatives(self.family.derivatives(speed, idx), w, vr, vl)
-        valid = w.imag >= 0
+        wr, wi, vr, vl = eig_real_stack(self.family.state_matrices(speed, idx))
+        w = wr + 1j * wi
+        valid = wi >= 0
         if self.family.cluster:
             inside, ambiguous = cluster_mask(w, self.family.cluster)
             valid &= ~inside
             self.doubt[idx[ambiguous]] = True
-        g = np.where(valid, margins(w), -np.inf).max(axis=1, initial=-np.inf)
-        return [_Sample(float(speed[t]), w[t], d[t], vr[t], valid[t], float(g[t])) for t in range(idx.size)]
+        k = idx.size
+        counts = valid.sum(axis=1)
+        m = int(counts.max(initial=0))
+        cols = np.argsort(~valid, axis=1, kind="stable")[:, :m]        # the valid columns first
+        rows = np.arange(k)[:, None]
+        ev = w[rows, cols]
+        vr_rows = eigenvector_rows(wi, vr, cols)
+        vl_rows = eigenvector_rows(wi, vl, cols)
+        d = eigenvalue_derivative_rows(self.family.derivatives(speed, idx), vr_rows, vl_rows)
+        g = np.where(np.arange(m) < counts[:, None], margins(ev), -np.inf).max(axis=1, initial=-np.inf)
+        return [_Sample(float(speed[t]), ev[t, :counts[t]], d[t, :counts[t]], vr_rows[t, :counts[t]], float(g[t]))
+                for t in range(k)]
 
     def max_margin(self, idx, speed) -> np.ndarray:
         """g = max (Re p - NEUTRAL_TOL |p|) over the physical eigenvalues (eigenvalues only)."""
@@ -237,12 +263,14 @@ class _Engine:
 def _crossing(s: _Sample, k: int, speed: float, step: float, direction: str = "destabilising") -> Found:
     p, d = complex(s.ev[k]), complex(s.d[k])
     p_c = complex(0.0, p.imag + d.imag * step) if is_hopf(p) else 0j
-    return Found(float(speed), p_c, d, direction, s.vec[:, k], s.speed, p)
+    return Found(float(speed), p_c, d, direction, s.vec[k], s.speed, p)
 
 
 # ----------------------------------------------------------------------------- steps
 def _dip_splits(a: _Stack, b: _Stack, ia, ib, ok, splits, st: SearchSettings) -> np.ndarray:
     """Speed at which to split each interval [a, b] (NaN: no dip), step 3."""
+    if not ia.shape[1]:
+        return np.full(a.speed.size, np.nan)
     rows = np.arange(a.speed.size)[:, None]
     pa, pb = a.ev[rows, ia], b.ev[rows, ib]
     ra, rb = pa.real, pb.real
@@ -304,9 +332,9 @@ def _locate(eng: _Engine, idx, a: list, b: list, st: SearchSettings) -> list:
         kmax = np.argmax(marg, axis=1)
         r_ = np.arange(len(todo))
         g = marg[r_, kmax]
-        ref = np.stack([best[t].vec[:, kbest[t]] for t in todo])
-        overlap = np.abs(np.einsum("qs,qsm->qm", ref.conj(), s.vec)) ** 2 / (
-            np.sum(np.abs(s.vec) ** 2, axis=1) * np.sum(np.abs(ref) ** 2, axis=1)[:, None])
+        ref = np.stack([best[t].vec[kbest[t]] for t in todo])
+        overlap = np.abs(np.sum(ref.conj()[:, None, :] * s.vec, axis=-1)) ** 2 / (
+            np.sum(np.abs(s.vec) ** 2, axis=-1) * np.sum(np.abs(ref) ** 2, axis=-1)[:, None])
         k = np.where(g >= 0, kmax, np.argmax(np.where(s.valid, overlap, -1.0), axis=1))
         r, dr = marg[r_, k], s.d.real[r_, k]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -361,7 +389,7 @@ def _probe_lower(eng: _Engine, idx, a: list, found: list, st: SearchSettings) ->
                 continue
             d = s.d.real
             with np.errstate(divide="ignore", invalid="ignore"):
-                lin = np.where((d > 0) & s.valid, s.speed - margins(s.ev) / d, np.inf)
+                lin = np.where(d > 0, s.speed - margins(s.ev) / d, np.inf)
             xs = np.sort(lin[(lin > s.speed) & (lin < 0.95 * c.speed)])[:3]
             if xs.size:
                 cand.append((t, [min(x * (1 + 1e-3) + 1e-12, 0.5 * (x + c.speed)) for x in xs.tolist()]))
@@ -412,7 +440,7 @@ def _tracked(eng: _Engine, items: list, st: SearchSettings) -> list:
         nxt = []
         for t, s, pred in zip(todo, samples, preds):
             sys_, lo, hi, p_lo, p_hi, d_lo, d_hi, dest, v, last = state[t]
-            k = int(np.argmin(np.where(s.valid, np.abs(s.ev - pred), np.inf)))
+            k = int(np.argmin(np.abs(s.ev - pred)))
             p, d = complex(s.ev[k]), complex(s.d[k])
             r, dr = p.real, d.real
             if (r < 0) == dest:
@@ -442,7 +470,7 @@ def _tracked(eng: _Engine, items: list, st: SearchSettings) -> list:
 
 
 def _unstable_count(s: _Sample) -> int:
-    return int(np.sum(s.valid & (margins(s.ev) > 0)))
+    return int(np.sum(margins(s.ev) > 0))
 
 
 # ----------------------------------------------------------------------------- the walk
@@ -623,9 +651,9 @@ def search(family, vmin: float, vmax: float, settings: SearchSettings | None = N
                                  f"low, or masses, stiffnesses or dimensions of the model are out of any physical "
                                  f"range (a railway vehicle's are below {MAX_EIGENVALUE:g} 1/s)")
             continue
-        bad = np.flatnonzero(s.valid & (margins(s.ev) > 0))
+        bad = np.flatnonzero(margins(s.ev) > 0)
         bad = bad[np.argsort(-s.ev.real[bad], kind="stable")]
-        results[i].unstable_at_low_end = [(complex(s.ev[j]), s.vec[:, j]) for j in bad]
+        results[i].unstable_at_low_end = [(complex(s.ev[j]), s.vec[j]) for j in bad]
         if bad.size and not st.all_crossings:
             results[i].status = "unstable-at-low-end"
             continue

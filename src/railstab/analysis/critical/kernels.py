@@ -53,34 +53,46 @@ def hermite_interior_max(v0, v1, r0, r1, d0, d1):
     interior : ndarray of bool
     """
     c0, c1, c2, c3 = hermite_coefficients(v0, v1, r0, r1, d0, d1)
-    qa, qb, qc = 3.0 * c3, 2.0 * c2, c1
+    qa, qb = 3.0 * c3, 2.0 * c2
     with np.errstate(divide="ignore", invalid="ignore"):
-        disc = qb * qb - 4.0 * qa * qc
-        sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
+        sq = np.sqrt(qb * qb - 4.0 * qa * c1)          # NaN where the stationary points are complex
         quad = qa != 0
-        t2 = np.where(quad, (-qb + sq) / (2.0 * qa), np.where(qb != 0, -qc / qb, np.nan))
+        t2 = np.where(quad, (-qb + sq) / (2.0 * qa), -c1 / qb)
         t3 = np.where(quad, (-qb - sq) / (2.0 * qa), np.nan)
-    zero = np.zeros(np.shape(t2))
-    ts = np.stack([zero, zero + 1.0, t2, t3])
-    inside = (ts >= 0.0) & (ts <= 1.0)
-    vals = np.where(inside, c0 + ts * (c1 + ts * (c2 + ts * c3)), -np.inf)
-    k = np.argmax(vals, axis=0)
-    best = np.take_along_axis(vals, k[None], axis=0)[0]
-    t = np.take_along_axis(np.where(inside, ts, 0.0), k[None], axis=0)[0]
-    return best, v0 + t * (v1 - v0), (t > 0.0) & (t < 1.0)
+    best = np.asarray(c0, dtype=float).copy()
+    at = np.zeros(best.shape)
+    r1 = np.broadcast_to(r1, best.shape)
+    up = r1 > best
+    best, at = np.where(up, r1, best), np.where(up, 1.0, at)
+    for ts in (t2, t3):
+        val = c0 + ts * (c1 + ts * (c2 + ts * c3))
+        up = (ts >= 0.0) & (ts <= 1.0) & (val > best)      # NaN compares False
+        best, at = np.where(up, val, best), np.where(up, ts, at)
+    return best, v0 + at * (v1 - v0), (at > 0.0) & (at < 1.0)
 
 
-def hermite_bracket_root(v0, v1, r0, r1, d0, d1, steps: int = 48):
-    """A root in [v0, v1] of the cubic Hermite interpolant of (r0, d0) and (r1, d1), r0 <= 0 < r1,
-    by bisection on the cubic (element-wise)."""
+def hermite_bracket_root(v0, v1, r0, r1, d0, d1, tol: float = 1e-15):
+    """A root in [v0, v1] of the cubic Hermite interpolant of (r0, d0) and (r1, d1), r0 <= 0 < r1
+    (element-wise): Newton's method on the cubic from the secant root, kept in the bracket by
+    bisection, until the bracket or the step is below ``tol`` (in t = (v - v0) / (v1 - v0))."""
     c0, c1, c2, c3 = hermite_coefficients(v0, v1, r0, r1, d0, d1)
-    lo = np.zeros(np.shape(v0))
+    lo = np.zeros(np.shape(c2))
     hi = lo + 1.0
-    for _ in range(steps):
-        t = 0.5 * (lo + hi)
-        up = c0 + t * (c1 + t * (c2 + t * c3)) > 0
-        hi, lo = np.where(up, t, hi), np.where(up, lo, t)
-    return v0 + 0.5 * (lo + hi) * (v1 - v0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.clip(np.where(r1 != r0, r0 / (r0 - r1), 0.5), 0.0, 1.0)
+        active = np.ones(np.shape(t), dtype=bool)      # each entry stops on its own (the stack never matters)
+        for _ in range(60):
+            f = c0 + t * (c1 + t * (c2 + t * c3))
+            up = f > 0
+            hi, lo = np.where(active & up, t, hi), np.where(active & ~up, t, lo)
+            step = f / (c1 + t * (2.0 * c2 + 3.0 * t * c3))
+            new = t - step
+            bad = ~((new > lo) & (new < hi))
+            t = np.where(active, np.where(bad, 0.5 * (lo + hi), new), t)
+            active &= ~((np.abs(np.where(bad, hi - lo, step)) <= tol) | (hi - lo <= tol))
+            if not active.any():
+                break
+    return v0 + t * (v1 - v0)
 
 
 def pair_modes(ev_a, d_a, valid_a, ev_b, d_b, valid_b, dv):
@@ -107,6 +119,9 @@ def pair_modes(ev_a, d_a, valid_a, ev_b, d_b, valid_b, dv):
     """
     k, m = ev_a.shape
     mb = ev_b.shape[1]
+    if m == 0 or mb == 0:
+        empty = np.zeros((k, m), dtype=int)
+        return empty, empty.copy(), np.zeros((k, m), dtype=bool)
     pred_a = (ev_a + d_a * dv[:, None])[:, :, None]
     pred_b = (ev_b - d_b * dv[:, None])[:, None, :]
     cost = np.abs(pred_a - ev_b[:, None, :]) + np.abs(ev_a[:, :, None] - pred_b)
@@ -115,23 +130,26 @@ def pair_modes(ev_a, d_a, valid_a, ev_b, d_b, valid_b, dv):
     ia = np.broadcast_to(np.arange(m), (k, m)).copy()
     ib = np.argmin(cost, axis=2)
     ok = valid_a.copy()
-    if m == 0 or mb == 0:
-        return ia, ib, ok & False
     # the cheapest columns form a one-to-one pairing (equal numbers of valid eigenvalues at both ends)
     same = ok.sum(axis=1) == valid_b.sum(axis=1)
     taken = np.where(ok, ib, -1 - np.arange(m))
     srt = np.sort(taken, axis=1)
     distinct = np.all(srt[:, 1:] != srt[:, :-1], axis=1) if m > 1 else np.ones(k, dtype=bool)
     slow = np.flatnonzero(~(same & distinct))
-    for s in slow:    # greedy, cheapest first
-        c = cost[s].copy()
+    for s in slow:    # greedy: cheapest pairs first (stable order: ties in index order), each eigenvalue once
+        c = cost[s]
         ia[s], ib[s], ok[s] = 0, 0, False
-        for t in range(min(m, mb)):
-            f = int(np.argmin(c))
+        used_i, used_j, t = set(), set(), 0
+        for f in np.argsort(c, axis=None, kind="stable").tolist():
             i, j = divmod(f, mb)
-            if not np.isfinite(c[i, j]):
+            if i in used_i or j in used_j:
+                continue
+            if not c[i, j] < np.inf:
                 break
             ia[s, t], ib[s, t], ok[s, t] = i, j, True
-            c[i, :] = np.inf
-            c[:, j] = np.inf
+            used_i.add(i)
+            used_j.add(j)
+            t += 1
+            if t == min(m, mb):
+                break
     return ia, ib, ok
