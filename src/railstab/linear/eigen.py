@@ -119,18 +119,13 @@ def eig_real_stack(a: np.ndarray):
 
 def eigenvector_rows(wi: np.ndarray, v: np.ndarray, columns: np.ndarray) -> np.ndarray:
     """Complex eigenvectors (K, m, S), one per row, of the chosen columns (K, m) of LAPACK's real
-    storage v (K, S, S); each chosen column is a real eigenvalue's or the first member (wi > 0) of
-    a pair's, re + i im of columns (j, j+1)."""
-    k, s = v.shape[0], v.shape[-1]
-    cols = np.asarray(columns)
-    vt = np.swapaxes(v, 1, 2)
-    rows = np.arange(k)[:, None]
-    out = vt[rows, cols].astype(complex)
-    pair = wi[rows, cols] > 0
-    if pair.any():
-        nxt = vt[rows, np.minimum(cols + 1, s - 1)]
-        out += 1j * np.where(pair[:, :, None], nxt, 0.0)
-    return out
+    storage v (K, S, S), with ``wi`` (K, m) the imaginary parts of their eigenvalues; each chosen
+    column is a real eigenvalue's or the first member (wi > 0) of a pair's, re + i im of columns
+    (j, j+1)."""
+    vt = v.transpose(0, 2, 1)
+    rows = np.arange(v.shape[0])[:, None]
+    pair = wi > 0
+    return vt[rows, columns] + 1j * (vt[rows, columns + pair] * pair[..., None])
 
 
 def eigenvalue_derivative_rows(derivative: np.ndarray, vr_rows: np.ndarray, vl_rows: np.ndarray) -> np.ndarray:
@@ -138,9 +133,10 @@ def eigenvalue_derivative_rows(derivative: np.ndarray, vr_rows: np.ndarray, vl_r
 
     Products are taken per matrix and sums along contiguous rows, so each system's derivatives
     are the same whatever the stack it is in."""
-    x = vr_rows @ np.swapaxes(derivative, 1, 2)          # row j: (A' v_j)^T
-    num = np.sum(vl_rows.conj() * x, axis=-1)
-    den = np.sum(vl_rows.conj() * vr_rows, axis=-1)
+    x = vr_rows @ derivative.transpose(0, 2, 1)          # row j: (A' v_j)^T
+    wc = vl_rows.conj()
+    num = (wc * x).sum(axis=-1)
+    den = (wc * vr_rows).sum(axis=-1)
     with np.errstate(divide="ignore", invalid="ignore"):
         return num / den
 

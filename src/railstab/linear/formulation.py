@@ -298,7 +298,13 @@ def _scaled(x, lower):
 
 
 def _norms(x):
-    return np.linalg.norm(x, 2, axis=(-2, -1)) if x.shape[-1] else np.zeros(x.shape[:-2])
+    """Frobenius norms of a stack of matrices: the scale of the rank decisions (within sqrt(k) of the
+    largest singular value, and a product and a sum instead of an SVD)."""
+    big = np.max(np.abs(x), axis=(-2, -1), initial=0.0)
+    safe = np.where(big > 0, big, 1.0)
+    with np.errstate(invalid="ignore"):
+        y = x / safe[..., None, None]
+        return np.sqrt(np.sum(y * y, axis=(-2, -1))) * safe
 
 
 @dataclass
@@ -401,12 +407,12 @@ def zero_structure(mass, damping, creep, stiffness, tol: float = ZERO_RANK_TOL, 
         out.doubtful[sel] |= np.any((ss > tol) & (ss <= ZERO_DOUBT * tol), axis=1)
         f = np.minimum(free.sum(axis=1), d)
         u0 = np.swapaxes(vh[sel, k - d:, :], 1, 2).copy()    # right null vectors of K~ (scaled)
-        for t, i in enumerate(sel):
-            if f[t]:
-                z = vs[t, k - f[t]:, :].T                   # the free motions, then the rest of ker K~
-                rest = u0[t] - z @ (z.T @ u0[t])
-                q, r, _ = sla.qr(rest, pivoting=True)
-                u0[t] = np.hstack([z, q[:, :d - f[t]]])
+        for fv in np.unique(f[f > 0]):
+            g = np.flatnonzero(f == fv)
+            z = np.swapaxes(vs[g, k - fv:, :], 1, 2)                  # the free motions (G, k, f)
+            rest = u0[g] - z @ (np.swapaxes(z, 1, 2) @ u0[g])       # the rest of ker K~, orthogonal to them
+            ur = np.linalg.svd(rest)[0][:, :, :d - fv]
+            u0[g] = np.concatenate([z, ur], axis=2)
         w0 = u[sel, :, k - d:]                                # left null vectors
         rank_t = np.zeros(sel.size, dtype=int)
         for v in speeds:

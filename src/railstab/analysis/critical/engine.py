@@ -226,24 +226,32 @@ class _Engine:
     def analyse(self, idx, speed) -> list[_Sample]:
         idx = np.asarray(idx, dtype=int)
         speed = np.asarray(speed, dtype=float)
-        np.add.at(self.count, idx, 1)
-        wr, wi, vr, vl = eig_real_stack(self.family.state_matrices(speed, idx))
-        w = wr + 1j * wi
+        for i in idx.tolist():
+            self.count[i] += 1
+        fam = self.family
+        wr, wi, vr, vl = eig_real_stack(fam.state_matrices(speed, idx))
         valid = wi >= 0
-        if self.family.cluster:
-            inside, ambiguous = cluster_mask(w, self.family.cluster)
+        if fam.cluster:
+            inside, ambiguous = cluster_mask(wr + 1j * wi, fam.cluster)
             valid &= ~inside
             self.doubt[idx[ambiguous]] = True
         k = idx.size
         counts = valid.sum(axis=1)
-        m = int(counts.max(initial=0))
-        cols = np.argsort(~valid, axis=1, kind="stable")[:, :m]        # the valid columns first
+        if k == 1 or (counts == counts[0]).all():
+            m = int(counts[0])
+            cols = np.nonzero(valid)[1].reshape(k, m)
+        else:                                   # the valid columns first, padded
+            m = int(counts.max())
+            cols = np.argsort(~valid, axis=1, kind="stable")[:, :m]
         rows = np.arange(k)[:, None]
-        ev = w[rows, cols]
-        vr_rows = eigenvector_rows(wi, vr, cols)
-        vl_rows = eigenvector_rows(wi, vl, cols)
-        d = eigenvalue_derivative_rows(self.family.derivatives(speed, idx), vr_rows, vl_rows)
-        g = np.where(np.arange(m) < counts[:, None], margins(ev), -np.inf).max(axis=1, initial=-np.inf)
+        im = wi[rows, cols]
+        ev = wr[rows, cols] + 1j * im
+        vr_rows, vl_rows = eigenvector_rows(im, vr, cols), eigenvector_rows(im, vl, cols)
+        d = eigenvalue_derivative_rows(fam.derivatives(speed, idx), vr_rows, vl_rows)
+        g = margins(ev)
+        if k > 1 and m:
+            g[np.arange(m) >= counts[:, None]] = -np.inf
+        g = g.max(axis=1, initial=-np.inf)
         return [_Sample(float(speed[t]), ev[t, :counts[t]], d[t, :counts[t]], vr_rows[t, :counts[t]], float(g[t]))
                 for t in range(k)]
 
@@ -268,27 +276,41 @@ def _crossing(s: _Sample, k: int, speed: float, step: float, direction: str = "d
 
 # ----------------------------------------------------------------------------- steps
 def _dip_splits(a: _Stack, b: _Stack, ia, ib, ok, splits, st: SearchSettings) -> np.ndarray:
-    """Speed at which to split each interval [a, b] (NaN: no dip), step 3."""
+    """Speed at which to split each interval [a, b] (NaN: no dip), step 3.
+
+    The cubic Hermite interpolant of a mode is at most max(r0, r1) + 4/27 (max(m0, 0) + max(-m1, 0))
+    (m = slope times the interval; the basis functions t (1 - t)^2 and t^2 (1 - t) peak at 4/27): a
+    mode whose bound stays below both thresholds has no dip, so only the others are interpolated."""
+    nan = np.full(a.speed.size, np.nan)
     if not ia.shape[1]:
-        return np.full(a.speed.size, np.nan)
+        return nan
     rows = np.arange(a.speed.size)[:, None]
     pa, pb = a.ev[rows, ia], b.ev[rows, ib]
     ra, rb = pa.real, pb.real
-    band = NEUTRAL_TOL * np.maximum(np.abs(pa), np.abs(pb))
+    da, db = a.d.real[rows, ia], b.d.real[rows, ib]
     va, vb = a.speed[:, None], b.speed[:, None]
-    top, where, interior = hermite_interior_max(va, vb, ra, rb, a.d.real[rows, ia], b.d.real[rows, ib])
+    h = vb - va
+    band = NEUTRAL_TOL * np.maximum(np.abs(pa), np.abs(pb))
     smaller = np.minimum(-ra, -rb)
+    m0, m1 = da * h, db * h
+    bound = np.maximum(ra, rb) + (4.0 / 27.0) * (np.maximum(m0, 0.0) + np.maximum(-m1, 0.0))
+    bound += 1e-9 * (np.abs(ra) + np.abs(rb) + np.abs(m0) + np.abs(m1))      # round-off of the interpolant
+    maybe = ok & (ra < -band) & (rb < -band) & ((bound > band) | (bound > -st.dip_margin * smaller)) \
+        & (h > st.min_split * vb) & (splits < st.max_splits)[:, None]
+    if not maybe.any():
+        return nan
+    top, where, interior = hermite_interior_max(va, vb, ra, rb, da, db)
     near = interior & (top > -st.dip_margin * smaller)
-    cand = ok & (ra < -band) & (rb < -band) & ((top > band) | near) & ((vb - va) > st.min_split * vb)
+    cand = maybe & ((top > band) | near)
     score = np.where(cand, np.where(top > band, top - band, top + st.dip_margin * smaller), -np.inf)
     k = np.argmax(score, axis=1)
     r = rows[:, 0]
     at = where[r, k]
-    has = cand[r, k] & (splits < st.max_splits) & (a.speed < at) & (at < b.speed)
+    has = cand[r, k] & (a.speed < at) & (at < b.speed)
     return np.where(has, at, np.nan)
 
 
-def _locate(eng: _Engine, idx, a: list, b: list, st: SearchSettings) -> list:
+def _locate(eng: _Engine, idx, a: list, b: list, st: SearchSettings, pairs=None) -> list:
     """The loss of stability inside each bracket [a, b] with g(a) <= 0 < g(b), step 4: a root of g
     by Newton on the crossing eigenvalue's margin; a Found per bracket, or None without convergence."""
     tol = st.tol
@@ -307,7 +329,8 @@ def _locate(eng: _Engine, idx, a: list, b: list, st: SearchSettings) -> list:
     with np.errstate(divide="ignore", invalid="ignore"):
         v = np.where(good, np.maximum(v, hi - gb / np.where(good, db, 1.0)), v)
     v = np.where((lo < v) & (v < hi), v, 0.5 * (lo + hi))
-    ia, ib, okp = pair_modes(sa.ev, sa.d, sa.valid, sb.ev, sb.d, sb.valid, sb.speed - sa.speed)
+    ia, ib, okp = pairs if pairs is not None else \
+        pair_modes(sa.ev, sa.d, sa.valid, sb.ev, sb.d, sb.valid, sb.speed - sa.speed)
     hit = okp & (ib == kb[:, None])
     ja = ia[rows, np.argmax(hit, axis=1)]
     ma = margins(sa.ev[rows, ja])
@@ -333,8 +356,9 @@ def _locate(eng: _Engine, idx, a: list, b: list, st: SearchSettings) -> list:
         r_ = np.arange(len(todo))
         g = marg[r_, kmax]
         ref = np.stack([best[t].vec[kbest[t]] for t in todo])
-        overlap = np.abs(np.sum(ref.conj()[:, None, :] * s.vec, axis=-1)) ** 2 / (
-            np.sum(np.abs(s.vec) ** 2, axis=-1) * np.sum(np.abs(ref) ** 2, axis=-1)[:, None])
+        with np.errstate(divide="ignore", invalid="ignore"):     # padded entries are zero (not valid)
+            overlap = np.abs(np.sum(ref.conj()[:, None, :] * s.vec, axis=-1)) ** 2 / (
+                np.sum(np.abs(s.vec) ** 2, axis=-1) * np.sum(np.abs(ref) ** 2, axis=-1)[:, None])
         k = np.where(g >= 0, kmax, np.argmax(np.where(s.valid, overlap, -1.0), axis=1))
         r, dr = marg[r_, k], s.d.real[r_, k]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -496,7 +520,9 @@ def _round(eng: _Engine, walks: list, scan: np.ndarray, st: SearchSettings, fail
     if brackets:
         idx = np.array([walks[t].system for t in brackets])
         lows = [walks[t].samples[walks[t].i] for t in brackets]
-        found = _locate(eng, idx, lows, [walks[t].samples[walks[t].i + 1] for t in brackets], st)
+        sel = np.array(brackets)
+        pairs = (ia[sel], ib[sel], ok[sel]) if len(walks) > 1 else (ia, ib, ok)
+        found = _locate(eng, idx, lows, [walks[t].samples[walks[t].i + 1] for t in brackets], st, pairs)
         found = _probe_lower(eng, idx, lows, found, st)
         for t, c in zip(brackets, found):
             if c is None:        # one system's failure never stops the others

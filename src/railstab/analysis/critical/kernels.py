@@ -101,7 +101,8 @@ def pair_modes(ev_a, d_a, valid_a, ev_b, d_b, valid_b, dv):
     The cost of a pair is |p_i + p'_i dV - q_j| + |p_i - (q_j - q'_j dV)|, relative to |q_j|;
     pairs are taken cheapest first (ties in index order), each eigenvalue once, among the
     ``valid`` ones.  When every row's cheapest column is a different one (the usual case),
-    that is the greedy result at once.
+    that is the greedy result at once; else the mutually cheapest pairs are (greedy takes them
+    whatever the order), and the rest are taken greedily.
 
     Parameters
     ----------
@@ -115,41 +116,110 @@ def pair_modes(ev_a, d_a, valid_a, ev_b, d_b, valid_b, dv):
     -------
     ia, ib : ndarray (K, m) of int
     ok : ndarray (K, m) of bool
-        Pair t of system s is (ia[s, t], ib[s, t]) where ok[s, t].
+        Pair t of system s is (ia[s, t], ib[s, t]) where ok[s, t]; ia[s, t] = t (each row of a in
+        order, whatever the way the pairs were found).
     """
     k, m = ev_a.shape
     mb = ev_b.shape[1]
     if m == 0 or mb == 0:
         empty = np.zeros((k, m), dtype=int)
         return empty, empty.copy(), np.zeros((k, m), dtype=bool)
-    pred_a = (ev_a + d_a * dv[:, None])[:, :, None]
-    pred_b = (ev_b - d_b * dv[:, None])[:, None, :]
-    cost = np.abs(pred_a - ev_b[:, None, :]) + np.abs(ev_a[:, :, None] - pred_b)
-    cost = cost / (np.abs(ev_b)[:, None, :] + 1e-300)
-    cost[~(valid_a[:, :, None] & valid_b[:, None, :])] = np.inf
+    step = dv[:, None]
+    cost = np.abs((ev_a + d_a * step)[:, :, None] - ev_b[:, None, :])
+    cost += np.abs(ev_a[:, :, None] - (ev_b - d_b * step)[:, None, :])
+    cost /= (np.abs(ev_b) + 1e-300)[:, None, :]
+    full = valid_a.all() and valid_b.all()
+    if not full:
+        cost[~(valid_a[:, :, None] & valid_b[:, None, :])] = np.inf
+    ib = cost.argmin(axis=2)
     ia = np.broadcast_to(np.arange(m), (k, m)).copy()
-    ib = np.argmin(cost, axis=2)
     ok = valid_a.copy()
     # the cheapest columns form a one-to-one pairing (equal numbers of valid eigenvalues at both ends)
-    same = ok.sum(axis=1) == valid_b.sum(axis=1)
-    taken = np.where(ok, ib, -1 - np.arange(m))
-    srt = np.sort(taken, axis=1)
-    distinct = np.all(srt[:, 1:] != srt[:, :-1], axis=1) if m > 1 else np.ones(k, dtype=bool)
-    slow = np.flatnonzero(~(same & distinct))
-    for s in slow:    # greedy: cheapest pairs first (stable order: ties in index order), each eigenvalue once
-        c = cost[s]
-        ia[s], ib[s], ok[s] = 0, 0, False
-        used_i, used_j, t = set(), set(), 0
-        for f in np.argsort(c, axis=None, kind="stable").tolist():
-            i, j = divmod(f, mb)
+    if full and k == 1:
+        good = np.array([m == mb and len(set(ib[0].tolist())) == m])
+    else:
+        srt = np.sort(np.where(ok, ib, -1 - np.arange(m)), axis=1)
+        good = (ok.sum(axis=1) == valid_b.sum(axis=1)) & (srt[:, 1:] != srt[:, :-1]).all(axis=1)
+    slow = np.flatnonzero(~good)
+    if slow.size > 8:        # many: the greedy steps for all of them at once
+        ib[slow], ok[slow] = _greedy_stack(cost[slow], m, mb)
+    else:
+        for s in slow:
+            ib[s], ok[s] = _greedy(cost[s], valid_a[s], ib[s], m, mb)
+    return ia, ib, ok
+
+
+def _greedy_stack(cost, m, mb):
+    """Greedy pairs of a stack of cost matrices (R, m, mb): the global cheapest pair of each matrix
+    (the first in index order among equal ones), its row and column struck out, repeated."""
+    r = cost.shape[0]
+    cost = cost.copy()
+    ia, ib, ok = np.zeros((r, m), dtype=int), np.zeros((r, m), dtype=int), np.zeros((r, m), dtype=bool)
+    rows = np.arange(r)
+    flat = cost.reshape(r, m * mb)
+    for t in range(min(m, mb)):
+        f = flat.argmin(axis=1)
+        i, j = np.divmod(f, mb)
+        good = np.isfinite(flat[rows, f])
+        if not good.any():
+            break
+        ia[:, t], ib[:, t], ok[:, t] = i, j, good
+        cost[rows, i, :] = np.inf
+        cost[rows, :, j] = np.inf
+    return ia, ib, ok
+
+
+def _greedy(c, valid, best, m, mb):
+    """Greedy pairs of one cost matrix, as the column of each row (and whether it has one): the
+    mutually cheapest pairs (greedy takes them whatever the order), then the rest cheapest first
+    among the rows and columns left."""
+    col, ok = np.zeros(m, dtype=int), np.zeros(m, dtype=bool)
+    rows = np.arange(m)
+    mutual = valid & (c[rows, best] < np.inf) & (c.argmin(axis=0)[best] == rows)
+    col[mutual], ok[mutual] = best[mutual], True
+    t = int(mutual.sum())
+    need = min(int(valid.sum()), mb)
+    if t < need:
+        rem_i = rows[valid & ~mutual]
+        free = np.ones(mb, dtype=bool)
+        free[best[mutual]] = False
+        rem_j = np.flatnonzero(free)
+        sub = c[rem_i][:, rem_j].tolist()
+        rem_i, rem_j = rem_i.tolist(), rem_j.tolist()
+        width = len(rem_j)
+        order = sorted(range(len(rem_i) * width), key=lambda f: sub[f // width][f % width])   # stable: ties in order
+        used_i, used_j = set(), set()
+        for f in order:
+            i, j = divmod(f, width)
             if i in used_i or j in used_j:
                 continue
-            if not c[i, j] < np.inf:
+            if not sub[i][j] < np.inf:
                 break
-            ia[s, t], ib[s, t], ok[s, t] = i, j, True
+            col[rem_i[i]], ok[rem_i[i]] = rem_j[j], True
             used_i.add(i)
             used_j.add(j)
             t += 1
-            if t == min(m, mb):
+            if t == need:
                 break
-    return ia, ib, ok
+    return col, ok
+
+
+def _greedy_stack(cost, m, mb):
+    """Greedy pairs of a stack of cost matrices (R, m, mb), as the column of each row: the global
+    cheapest pair of each matrix (the first in index order among equal ones), its row and column
+    struck out, repeated."""
+    r = cost.shape[0]
+    cost = cost.copy()
+    col, ok = np.zeros((r, m), dtype=int), np.zeros((r, m), dtype=bool)
+    rows = np.arange(r)
+    flat = cost.reshape(r, m * mb)
+    for _ in range(min(m, mb)):
+        f = flat.argmin(axis=1)
+        i, j = np.divmod(f, mb)
+        good = np.isfinite(flat[rows, f])
+        if not good.any():
+            break
+        col[rows[good], i[good]], ok[rows[good], i[good]] = j[good], True
+        cost[rows, i, :] = np.inf
+        cost[rows, :, j] = np.inf
+    return col, ok
