@@ -290,9 +290,7 @@ def sweep(model: Model | str, speeds, method: str = "nullspace", variant: str | 
         raise RequestError("the sweep needs at least one speed")
     if np.any(np.diff(v) <= 0):
         raise RequestError("the speeds of a sweep must increase")
-    form = formulate(assemble(model), method)
-    if method == "nullspace":
-        form = form.deflate()      # no eigenvalue to classify
+    form = formulate(assemble(model), method, deflated=method == "nullspace")   # no eigenvalue to classify
     family, cluster = form.family, form.cluster
     n_phys = form.states - cluster
     evs = np.empty((v.size, n_phys), dtype=complex)

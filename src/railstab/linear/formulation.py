@@ -208,8 +208,10 @@ def _state_blocks(x0, x1, gm, rows=None):
 def independent_constraints(constraints: np.ndarray, names: list[str], tol: float = RANK_TOL):
     """Split the rows of L into independent ones and dependent (redundant) ones.
 
-    Rows are taken in order; a row is kept when, scaled to unit length, its
-    distance from the span of the rows kept so far exceeds ``tol``.
+    Rows are taken in order; a row is kept when, scaled to unit length, its distance from the
+    span of the rows kept before it exceeds ``tol``.  When every row is kept, that distance is
+    |R_ii| of the QR factorization of the scaled rows (as columns), one LAPACK call; else the
+    rows are orthogonalised one by one (twice, for orthogonality) against those kept.
 
     Returns
     -------
@@ -218,28 +220,37 @@ def independent_constraints(constraints: np.ndarray, names: list[str], tol: floa
         row changes neither the constraint nor Q, and keeps L M^-1 L^T well scaled).
     kept_names, dropped_names : list of str
     """
+    m, n = constraints.shape
+    if m == 0:
+        return np.zeros((0, n)), [], []
+    big = np.abs(constraints).max(axis=1)
+    nonzero = big > 0
+    safe = np.where(nonzero, big, 1.0)
+    norm = safe * np.linalg.norm(constraints / safe[:, None], axis=1)   # no overflow for huge coefficients
+    unit = constraints / np.where(nonzero, norm, 1.0)[:, None]
+    if m <= n and nonzero.all():
+        r = sla.qr(unit.T, mode="r")[0]
+        if np.all(np.abs(np.diagonal(r)) > tol):
+            return unit, list(names), []
     basis: list[np.ndarray] = []
-    kept, kept_names, dropped = [], [], []
-    for row, name in zip(constraints, names):
-        big = np.abs(row).max() if row.size else 0.0
-        if big == 0.0:
-            dropped.append(name)
+    keep = []
+    for row, nz in zip(unit, nonzero):
+        if not nz:
+            keep.append(False)
             continue
-        norm = big * np.linalg.norm(row / big)   # no overflow for huge coefficients
-        u = row / norm
+        u = row
         for b in basis:
             u = u - (b @ u) * b
         for b in basis:  # second pass for orthogonality
             u = u - (b @ u) * b
         res = np.linalg.norm(u)
-        if res > tol:
+        keep.append(bool(res > tol))
+        if keep[-1]:
             basis.append(u / res)
-            kept.append(row / norm)
-            kept_names.append(name)
-        else:
-            dropped.append(name)
-    n = constraints.shape[1]
-    return (np.array(kept) if kept else np.zeros((0, n))), kept_names, dropped
+    keep = np.array(keep)
+    kept_names = [nm for nm, k in zip(names, keep) if k]
+    dropped = [nm for nm, k in zip(names, keep) if not k]
+    return (unit[keep] if keep.any() else np.zeros((0, n))), kept_names, dropped
 
 
 def split_constraints(constraints: np.ndarray, names: list[str], warn: bool = True):
@@ -295,6 +306,16 @@ def zero_multiplicity(a: np.ndarray, tol: float = ZERO_RANK_TOL) -> int:
 def _scaled(x, lower):
     """L^-1 x L^-T of each matrix of a stack (M = L L^T), by two solves."""
     return np.linalg.solve(lower, np.swapaxes(np.linalg.solve(lower, x), -1, -2)).swapaxes(-1, -2)
+
+
+def _scaled_many(mats, lower):
+    """L^-1 x L^-T of several stacks of matrices, with two solves for all of them."""
+    c = len(mats)
+    k = lower.shape[-1]
+    y = np.linalg.solve(lower, np.concatenate(mats, axis=2))                        # L^-1 [x1 x2 ...]
+    yt = np.concatenate([np.swapaxes(y[:, :, i * k:(i + 1) * k], 1, 2) for i in range(c)], axis=2)
+    z = np.linalg.solve(lower, yt)                                                  # L^-1 (L^-1 x)^T
+    return [np.swapaxes(z[:, :, i * k:(i + 1) * k], 1, 2) for i in range(c)]
 
 
 def _norms(x):
@@ -384,15 +405,13 @@ def zero_structure(mass, damping, creep, stiffness, tol: float = ZERO_RANK_TOL, 
     if k == 0:
         return out
     sub = ok[:, None, None]
-    kt = _scaled(np.where(sub, stiffness, 0.0), lower)
+    kt, bt, ft = _scaled_many([np.where(sub, x, 0.0) for x in (stiffness, damping, creep)], lower)
     u, sv, vh = np.linalg.svd(kt)
     smax = sv[:, 0]
     thresh = (tol * smax)[:, None]
     null = np.where(smax[:, None] > 0, sv <= thresh, True)
     out.doubtful |= np.any((sv > thresh) & (sv <= ZERO_DOUBT * thresh), axis=1)
     out.null[:] = null.sum(axis=1)
-    bt = _scaled(np.where(sub, damping, 0.0), lower)
-    ft = _scaled(np.where(sub, creep, 0.0), lower)
     for d in np.unique(out.null[ok]):
         sel = np.flatnonzero(ok & (out.null == d))
         if d == 0:
@@ -711,13 +730,15 @@ def _deflated_of(sm, kept, names, dropped, basis=None) -> Formulation:
                        deflated=True, removed_zeros=group.removed)
 
 
-def formulate(sm, method: str = "projector") -> Formulation:
+def formulate(sm, method: str = "projector", deflated: bool = False) -> Formulation:
     """Build the state matrices of a system by the chosen method.
 
     Parameters
     ----------
     sm : SystemMatrices
     method : {"projector", "nullspace"}
+    deflated : bool
+        For ``nullspace``: the deflated system at once (as ``formulate(sm, "nullspace").deflate()``).
 
     Returns
     -------
@@ -732,6 +753,10 @@ def formulate(sm, method: str = "projector") -> Formulation:
     if method not in METHODS:
         raise RequestError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
     try:
+        if deflated and method == "nullspace":
+            _check_mass(sm)
+            lmat, names, dropped = split_constraints(sm.constraints, sm.constraint_names)
+            return _deflated_of(sm, lmat, names, dropped)
         return _formulate(sm, method)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise RequestError(f"the equations of motion cannot be formulated ({exc}); "

@@ -25,8 +25,8 @@ from .contact.wheelrail import GravitationalStiffness, WheelRailContact
 from .elements import Vehicle
 from .laws import MATRICES, BodyInertia, ConstraintRow, LinearConstraint, RigidJoint, SpringDamper, Term
 
-__all__ = ["SystemMatrices", "CompiledSystem", "compile_vehicle", "assemble", "sum_terms", "element_laws",
-           "MATRICES", "Term", "ConstraintRow"]
+__all__ = ["SystemMatrices", "CompiledSystem", "TermTable", "compile_vehicle", "assemble", "sum_terms",
+           "element_laws", "MATRICES", "Term", "ConstraintRow"]
 
 
 @dataclass
@@ -106,6 +106,39 @@ def element_laws(vehicle: Vehicle, index: Mapping[str, int] | None = None, eleme
     return laws
 
 
+class TermTable:
+    """The terms of a system flattened for summing: per entry of every block its term, its matrix
+    and its position in the matrix, so that all matrices of many systems are one scatter-add."""
+
+    def __init__(self, terms: list[Term], n: int):
+        self.terms, self.n = [t for t in terms if t.index.size], n
+        parts = [(k, MATRICES.index(t.matrix), (t.index[:, None] * n + t.index[None, :]).ravel(), t.block.ravel())
+                 for k, t in enumerate(self.terms)]
+        self.term = np.concatenate([np.full(f.size, k) for k, _, f, _ in parts]) if parts else np.zeros(0, int)
+        self.where = np.concatenate([m * n * n + f for _, m, f, _ in parts]) if parts else np.zeros(0, int)
+        self.block = np.concatenate([b for _, _, _, b in parts]) if parts else np.zeros(0)
+
+    def coefficients(self, values: Mapping[str, Mapping], points: int) -> np.ndarray:
+        """The coefficient of every term at every point, (points, terms)."""
+        out = np.empty((points, len(self.terms)))
+        with np.errstate(over="ignore", invalid="ignore"):
+            for k, t in enumerate(self.terms):
+                out[:, k] = t.coefficient(values[t.element])
+        return out
+
+    def matrices(self, values: Mapping[str, Mapping], points: int = 1) -> dict[str, np.ndarray]:
+        """The matrices (``points``, n, n) of :data:`MATRICES` as sums of the terms in their order
+        (one ``bincount``: every entry's contributions are added in the terms' order, whatever the
+        number of points)."""
+        n, size = self.n, len(MATRICES) * self.n * self.n
+        with np.errstate(over="ignore", invalid="ignore"):
+            vals = self.coefficients(values, points)[:, self.term] * self.block
+        where = (np.arange(points)[:, None] * size + self.where).ravel()
+        flat = np.bincount(where, weights=vals.ravel(), minlength=points * size)
+        flat = flat.reshape(points, len(MATRICES), n, n)
+        return {m: flat[:, k] for k, m in enumerate(MATRICES)}
+
+
 def sum_terms(terms: list[Term], values: Mapping[str, Mapping], n: int, points: int = 1) -> dict[str, np.ndarray]:
     """The matrices (``points``, n, n) of :data:`MATRICES` as sums of terms, in the terms' order.
 
@@ -119,15 +152,7 @@ def sum_terms(terms: list[Term], values: Mapping[str, Mapping], n: int, points: 
     points : int
         Systems in the stack.
     """
-    out = {m: np.zeros((points, n, n)) for m in MATRICES}
-    with np.errstate(over="ignore", invalid="ignore"):
-        for t in terms:
-            if not t.index.size:
-                continue
-            coef = np.broadcast_to(np.asarray(t.coefficient(values[t.element]), dtype=float), (points,))
-            ix = np.ix_(np.arange(points), t.index, t.index)
-            out[t.matrix][ix] += coef[:, None, None] * t.block
-    return out
+    return TermTable(terms, n).matrices(values, points)
 
 
 class CompiledSystem:
@@ -149,14 +174,16 @@ class CompiledSystem:
         self.vehicle = vehicle
         self.coordinates = vehicle.coordinates
         self.index = {c: i for i, c in enumerate(self.coordinates)}
+        self._n = len(self.coordinates)
         self.laws = element_laws(vehicle, self.index)
         self.terms = [t for law in self.laws for t in law.terms()]
+        self.table = TermTable(self.terms, self.n)
         self.rows = [r for law in self.laws for r in law.rows()]
         self.values = {e.key: e.fields() for e in list(vehicle.bodies) + list(vehicle.connections)}
 
     @property
     def n(self) -> int:
-        return len(self.coordinates)
+        return self._n
 
     def constraint_matrix(self) -> tuple[np.ndarray, list[str]]:
         """L (m, n) and the names of its rows."""
@@ -166,7 +193,7 @@ class CompiledSystem:
 
     def matrices(self, source: str = "") -> SystemMatrices:
         """The assembled M, B, C, F1, K and L (:func:`sum_terms` with the vehicle's own values)."""
-        mats = {m: x[0] for m, x in sum_terms(self.terms, self.values, self.n).items()}
+        mats = {m: x[0] for m, x in self.table.matrices(self.values).items()}
         lmat, names = self.constraint_matrix()
         check_finite(mats, lmat, source)
         return SystemMatrices(coordinates=list(self.coordinates), constraints=lmat, constraint_names=names, **mats)

@@ -327,5 +327,5 @@ class LeastDamping(Evaluator):
         return out
 
     def one(self, model) -> dict:
-        form = formulate(assemble(model), "nullspace").deflate()
+        form = formulate(assemble(model), "nullspace", deflated=True)
         return self._records(model, form.family, coordinate_scales(model))[0]

@@ -30,7 +30,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import ModelError
-from ..mechanics.assembly import element_laws, sum_terms
+from ..mechanics.assembly import TermTable, element_laws
 from ..mechanics.elements import Connection
 from ..model import Model
 from ..model.files import apply_override, copy_tree
@@ -66,7 +66,7 @@ class Rebuild(NamedTuple):
     model's, and their constraint rows."""
 
     elements: dict        # element key -> the element validated with the point's values
-    terms: list           # every term of the model, the rebuilt elements' in place
+    table: TermTable      # every term of the model, the rebuilt elements' in place
     rows: dict            # row name -> its dense row of L (rebuilt rigid connections)
 
 
@@ -137,6 +137,7 @@ class ParametricSystem:
         self.index = {c: k for k, c in enumerate(model.coordinates)}
         self.laws = element_laws(model, self.index)
         self.terms = [t for law in self.laws for t in law.terms()]
+        self.table = TermTable(self.terms, len(self.index))
         self.rows = [r for law in self.laws for r in law.rows()]
         self.values = {k: e.fields() for k, e in elements.items()}
         n = len(self.index)
@@ -225,7 +226,7 @@ class ParametricSystem:
             terms += law.terms()
             if law.key in elems:
                 rows.update({r.name: r.dense(self.n) for r in law.rows()})
-        return Rebuild(elems, terms, rows)
+        return Rebuild(elems, TermTable(terms, self.n), rows)
 
     # ------------------------------------------------------------------------- matrices
     def matrices(self, points) -> StackedMatrices:
@@ -250,8 +251,8 @@ class ParametricSystem:
         for members in groups.values():
             rows = np.array(members, dtype=int)
             hit = rebuilds[members[0]]
-            terms = self.terms if hit is None else hit.terms
-            part = sum_terms(terms, self._values(points[rows], hit), n, rows.size)
+            table = self.table if hit is None else hit.table
+            part = table.matrices(self._values(points[rows], hit), rows.size)
             for m, x in part.items():
                 mats[m][rows] = x
         with np.errstate(invalid="ignore"):

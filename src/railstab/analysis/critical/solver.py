@@ -132,8 +132,7 @@ class CriticalSpeedSolver:
             model = load_model(model, variant=variant, overrides=overrides)
         self.model = model
         self.method = method
-        form = formulate(assemble(model), method)
-        self.formulation: Formulation = form.deflate() if method == "nullspace" else form
+        self.formulation: Formulation = formulate(assemble(model), method, deflated=method == "nullspace")
         self._scales = None
 
     def solve(self, vmin, vmax, tol: float = 1e-6, all_crossings: bool = False, verify: int = 0) -> CriticalSpeed:
