@@ -72,7 +72,7 @@ def main():
     for name, variant, vmin, vmax in CASES:
         model = railstab.load_model(name, variant=variant)
         form = railstab.formulate(railstab.assemble(model), "projector")
-        cluster = form.spurious + form.physical_zeros
+        cluster = form.cluster
         res, t_cold = best(lambda: critical_speed(model, vmin, vmax, tol=TOL))
         label = name + (f" {variant}" if variant else "")
         print(f"{label:<22} {'critical_speed (incl. formulation)':<34} {res.critical_speed * 3.6:>12.6f} "

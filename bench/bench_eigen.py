@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 import railstab  # noqa: E402
 from naive import naive_eig  # noqa: E402
-from railstab.analysis.spectrum import least_stable_at, spectrum  # noqa: E402
+from railstab.analysis.spectra import least_stable_at, spectrum  # noqa: E402
 
 
 def per_call(fn, repeat, inner=1):

@@ -104,17 +104,18 @@ def eig_stack(a: np.ndarray, left: bool = True):
 
 def eig_real_stack(a: np.ndarray):
     """LAPACK's real storage of the eigen-decomposition of each matrix of a stack (K, S, S):
-    (wr, wi, vr, vl), one ``dgeev`` with left and right vectors per matrix (NaN where it fails)."""
+    (wr, wi, v) with v (K, 2, S, S) the right (v[:, 0]) and left (v[:, 1]) eigenvectors, one
+    ``dgeev`` with both per matrix (NaN where it fails)."""
     k, s = a.shape[0], a.shape[-1]
     wr, wi = np.empty((k, s)), np.empty((k, s))
-    vr, vl = np.empty((k, s, s)), np.empty((k, s, s))
+    v = np.empty((k, 2, s, s))
     for i in range(k):
         r, im, lv, rv, info = lapack.dgeev(a[i], compute_vl=1, compute_vr=1)
         if info != 0:  # pragma: no cover - QR did not converge
             r = im = np.full(s, np.nan)
             rv = lv = np.full((s, s), np.nan)
-        wr[i], wi[i], vr[i], vl[i] = r, im, rv, lv
-    return wr, wi, vr, vl
+        wr[i], wi[i], v[i, 0], v[i, 1] = r, im, rv, lv
+    return wr, wi, v
 
 
 def eigenvector_rows(wi: np.ndarray, v: np.ndarray, columns: np.ndarray) -> np.ndarray:

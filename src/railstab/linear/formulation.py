@@ -320,8 +320,11 @@ def _scaled_many(mats, lower):
 
 def _norms(x):
     """Frobenius norms of a stack of matrices: the scale of the rank decisions (within sqrt(k) of the
-    largest singular value, and a product and a sum instead of an SVD)."""
+    largest singular value, and a product and a sum instead of an SVD); scaled where squares
+    would overflow."""
     big = np.max(np.abs(x), axis=(-2, -1), initial=0.0)
+    if np.all(big < 1e150):
+        return np.sqrt(np.sum(x * x, axis=(-2, -1)))
     safe = np.where(big > 0, big, 1.0)
     with np.errstate(invalid="ignore"):
         y = x / safe[..., None, None]
@@ -363,7 +366,7 @@ class ZeroStructure:
 
 
 def zero_structure(mass, damping, creep, stiffness, tol: float = ZERO_RANK_TOL, speeds=(1.0, 100.0),
-                   valid=None) -> ZeroStructure:
+                   valid=None, free_motions: bool = True) -> ZeroStructure:
     """The zero eigenvalues of M p^2 + (B + F1/V) p + K, for a stack of systems (P, k, k).
 
     With the mass-scaled matrices K~ = L^-1 K L^-T, D~ = L^-1 D L^-T (M = L L^T):
@@ -382,7 +385,8 @@ def zero_structure(mass, damping, creep, stiffness, tol: float = ZERO_RANK_TOL, 
     at p = 0 for every speed; U0 is taken to contain them exactly.  Chains longer than two
     are not counted; they do not occur in mechanical systems with a positive definite mass
     matrix.  The count uses only stiffness-scale and damping-scale rank decisions, so a small
-    physical eigenvalue (a weak negative stiffness, say) is not mistaken for a zero.
+    physical eigenvalue (a weak negative stiffness, say) is not mistaken for a zero.  Without
+    ``free_motions`` only the counts d and d - rank T are made (``free`` stays 0).
     """
     mass, damping, creep, stiffness = (np.asarray(x, dtype=float) for x in (mass, damping, creep, stiffness))
     p, k = mass.shape[0], mass.shape[-1]
@@ -416,32 +420,36 @@ def zero_structure(mass, damping, creep, stiffness, tol: float = ZERO_RANK_TOL, 
         sel = np.flatnonzero(ok & (out.null == d))
         if d == 0:
             continue
-        # free motions: the common null space of K~, B~ and F1~, each relative to its own scale
-        blocks = []
-        for x in (kt[sel], bt[sel], ft[sel]):
-            s = _norms(x)
-            blocks.append(x / np.where(s > 0, s, 1.0)[:, None, None])
-        _, ss, vs = np.linalg.svd(np.concatenate(blocks, axis=1))
-        free = ss <= tol
-        out.doubtful[sel] |= np.any((ss > tol) & (ss <= ZERO_DOUBT * tol), axis=1)
-        f = np.minimum(free.sum(axis=1), d)
         u0 = np.swapaxes(vh[sel, k - d:, :], 1, 2).copy()    # right null vectors of K~ (scaled)
-        for fv in np.unique(f[f > 0]):
-            g = np.flatnonzero(f == fv)
-            z = np.swapaxes(vs[g, k - fv:, :], 1, 2)                  # the free motions (G, k, f)
-            rest = u0[g] - z @ (np.swapaxes(z, 1, 2) @ u0[g])       # the rest of ker K~, orthogonal to them
-            ur = np.linalg.svd(rest)[0][:, :, :d - fv]
-            u0[g] = np.concatenate([z, ur], axis=2)
+        f = np.zeros(sel.size, dtype=int)
+        if free_motions:
+            # free motions: the common null space of K~, B~ and F1~, each relative to its own scale
+            blocks = [kt[sel] / np.where(smax[sel] > 0, smax[sel], 1.0)[:, None, None]]
+            for x in (bt[sel], ft[sel]):
+                s = _norms(x)
+                blocks.append(x / np.where(s > 0, s, 1.0)[:, None, None])
+            _, ss, vs = np.linalg.svd(np.concatenate(blocks, axis=1))
+            free = ss <= tol
+            out.doubtful[sel] |= np.any((ss > tol) & (ss <= ZERO_DOUBT * tol), axis=1)
+            f = np.minimum(free.sum(axis=1), d)
+            for fv in np.unique(f[f > 0]):
+                g = np.flatnonzero(f == fv)
+                z = np.swapaxes(vs[g, k - fv:, :], 1, 2)                  # the free motions (G, k, f)
+                rest = u0[g] - z @ (np.swapaxes(z, 1, 2) @ u0[g])       # the rest of ker K~, orthogonal to them
+                ur = np.linalg.svd(rest)[0][:, :, :d - fv]
+                u0[g] = np.concatenate([z, ur], axis=2)
         w0 = u[sel, :, k - d:]                                # left null vectors
-        rank_t = np.zeros(sel.size, dtype=int)
-        for v in speeds:
-            dt = bt[sel] + ft[sel] / v
-            tm = np.swapaxes(w0, 1, 2) @ dt @ u0
-            scale = _norms(dt)
-            st = np.linalg.svd(tm, compute_uv=False)
-            big = st > (tol * scale)[:, None]
-            rank_t = np.maximum(rank_t, np.where(scale > 0, big.sum(axis=1), 0))
-            out.doubtful[sel] |= np.any(big & (st <= (ZERO_DOUBT * tol * scale)[:, None]), axis=1)
+        # T = W0^H D~(V) U0 at every speed of ``speeds`` at once
+        dts = np.concatenate([bt[sel] + ft[sel] / v for v in speeds])
+        reps = len(speeds)
+        tm = np.swapaxes(np.tile(w0, (reps, 1, 1)), 1, 2) @ dts @ np.tile(u0, (reps, 1, 1))
+        scale = _norms(dts)
+        st = np.linalg.svd(tm, compute_uv=False)
+        big = st > (tol * scale)[:, None]
+        ranks = np.where(scale > 0, big.sum(axis=1), 0).reshape(reps, sel.size)
+        rank_t = ranks.max(axis=0)
+        near = np.any(big & (st <= (ZERO_DOUBT * tol * scale)[:, None]), axis=1).reshape(reps, sel.size)
+        out.doubtful[sel] |= near.any(axis=0)
         out.chains[sel] = d - rank_t
         over = f > out.chains[sel]
         out.doubtful[sel] |= over
@@ -769,7 +777,7 @@ def _formulate(sm, method: str) -> Formulation:
     n = sm.n
     basis = null_basis(lmat, n)
     reduced = _reduced(sm, basis)
-    zs = zero_structure(*reduced)
+    zs = zero_structure(*reduced, free_motions=False)      # the counts only: nothing is deflated here
     zeros, doubt = int(zs.zeros[0]), bool(zs.doubtful[0])
     if method == "nullspace":
         k = basis.shape[1]

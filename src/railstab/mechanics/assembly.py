@@ -93,9 +93,10 @@ def element_laws(vehicle: Vehicle, index: Mapping[str, int] | None = None, eleme
             laws.append(BodyInertia(b, index))
     for c in vehicle.connections:
         if keep is None or c.key in keep:
-            laws.append(SpringDamper(c, bodies, index))
+            spring = SpringDamper(c, bodies, index)
+            laws.append(spring)
             if c.rigid:
-                laws.append(RigidJoint(c, bodies, index))
+                laws.append(RigidJoint(c, bodies, index, spring.geometry))
     for con in vehicle.constraints:
         if keep is None or con.key in keep:
             laws.append(LinearConstraint(con, index))
@@ -112,11 +113,18 @@ class TermTable:
 
     def __init__(self, terms: list[Term], n: int):
         self.terms, self.n = [t for t in terms if t.index.size], n
-        parts = [(k, MATRICES.index(t.matrix), (t.index[:, None] * n + t.index[None, :]).ravel(), t.block.ravel())
-                 for k, t in enumerate(self.terms)]
-        self.term = np.concatenate([np.full(f.size, k) for k, _, f, _ in parts]) if parts else np.zeros(0, int)
-        self.where = np.concatenate([m * n * n + f for _, m, f, _ in parts]) if parts else np.zeros(0, int)
-        self.block = np.concatenate([b for _, _, _, b in parts]) if parts else np.zeros(0)
+        term, where, block = [], [], []
+        nn = n * n
+        for k, t in enumerate(self.terms):      # small blocks: plain lists are cheaper than arrays per term
+            idx = t.index.tolist()
+            base = MATRICES.index(t.matrix) * nn
+            flat = [base + i * n + j for i in idx for j in idx]
+            where += flat
+            term += [k] * len(flat)
+            block += t.block.ravel().tolist()
+        self.term = np.array(term, dtype=int)
+        self.where = np.array(where, dtype=int)
+        self.block = np.array(block, dtype=float)
 
     def coefficients(self, values: Mapping[str, Mapping], points: int) -> np.ndarray:
         """The coefficient of every term at every point, (points, terms)."""

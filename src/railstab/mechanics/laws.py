@@ -28,8 +28,7 @@ The law of an element (see :class:`Element` for the contract):
 from __future__ import annotations
 
 from abc import ABC
-from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, NamedTuple
 
 import numpy as np
 
@@ -42,8 +41,7 @@ __all__ = ["Term", "ConstraintRow", "Element", "BodyInertia", "SpringDamper", "R
 MATRICES = ("mass", "damping", "stiffness", "creep_damping", "creep_stiffness")
 
 
-@dataclass(frozen=True)
-class Term:
+class Term(NamedTuple):
     """One term ``coefficient(fields) * block`` of an assembled matrix, on a few coordinates.
 
     Attributes
@@ -67,8 +65,8 @@ class Term:
     element: str
     fields: tuple[str, ...]
     coefficient: Callable[[Mapping[str, Any]], Any]
-    index: np.ndarray = field(repr=False)
-    block: np.ndarray = field(repr=False)
+    index: np.ndarray
+    block: np.ndarray
 
     def pattern(self, n: int) -> np.ndarray:
         """The block as a dense n x n matrix."""
@@ -77,15 +75,14 @@ class Term:
         return out
 
 
-@dataclass(frozen=True)
-class ConstraintRow:
+class ConstraintRow(NamedTuple):
     """One row of L: ``values`` on the coordinates ``index``, named ``CONNECTION.DIRECTION`` or a
     constraint's name."""
 
     name: str
     element: str
-    index: np.ndarray = field(repr=False)
-    values: np.ndarray = field(repr=False)
+    index: np.ndarray
+    values: np.ndarray
 
     def dense(self, n: int) -> np.ndarray:
         out = np.zeros(n)
@@ -164,17 +161,17 @@ class BodyInertia(Element):
 class _Connection(Element):
     """What spring-dampers and rigid joints share: the relative displacement of two body points."""
 
-    def __init__(self, connection, bodies: Mapping[str, Any], index: Mapping[str, int]):
+    def __init__(self, connection, bodies: Mapping[str, Any], index: Mapping[str, int], geometry=None):
         self.connection, self.key = connection, connection.key
-        ends = [None if b == GROUND else bodies[b] for b in connection.between]
-        self.ends = ends
-        idx = [body_coordinates(b, index) for b in ends]
-        self.split = idx[0].size
-        self.index = np.concatenate(idx)
-        # D: the linearized relative displacement (x, y, yaw) of the first point minus the second
-        parts = [point_jacobian(b.dofs, p) if b is not None else np.zeros((3, 0))
-                 for b, p in zip(ends, connection.at)]
-        self.jacobian = np.hstack([parts[0], -parts[1]])
+        if geometry is None:
+            ends = [None if b == GROUND else bodies[b] for b in connection.between]
+            idx = [body_coordinates(b, index) for b in ends]
+            # D: the linearized relative displacement (x, y, yaw) of the first point minus the second
+            parts = [point_jacobian(b.dofs, p) if b is not None else np.zeros((3, 0))
+                     for b, p in zip(ends, connection.at)]
+            geometry = (ends, idx[0].size, np.concatenate(idx), np.hstack([parts[0], -parts[1]]))
+        self.geometry = geometry
+        self.ends, self.split, self.index, self.jacobian = geometry
 
     def _relative(self, q: np.ndarray):
         """The exact relative displacement of the two points and its derivative at q."""

@@ -229,7 +229,7 @@ class _Engine:
         for i in idx.tolist():
             self.count[i] += 1
         fam = self.family
-        wr, wi, vr, vl = eig_real_stack(fam.state_matrices(speed, idx))
+        wr, wi, v = eig_real_stack(fam.state_matrices(speed, idx))
         valid = wi >= 0
         if fam.cluster:
             inside, ambiguous = cluster_mask(wr + 1j * wi, fam.cluster)
@@ -246,7 +246,9 @@ class _Engine:
         rows = np.arange(k)[:, None]
         im = wi[rows, cols]
         ev = wr[rows, cols] + 1j * im
-        vr_rows, vl_rows = eigenvector_rows(im, vr, cols), eigenvector_rows(im, vl, cols)
+        s = v.shape[-1]
+        both = eigenvector_rows(np.repeat(im, 2, axis=0), v.reshape(2 * k, s, s), np.repeat(cols, 2, axis=0))
+        vr_rows, vl_rows = both[0::2], both[1::2]
         d = eigenvalue_derivative_rows(fam.derivatives(speed, idx), vr_rows, vl_rows)
         g = margins(ev)
         if k > 1 and m:
@@ -351,21 +353,29 @@ def _locate(eng: _Engine, idx, a: list, b: list, st: SearchSettings, pairs=None)
             break
         samples = eng.analyse(idx[todo], [v[t] for t in todo])
         s = _Stack(samples)
-        marg = np.where(s.valid, margins(s.ev), -np.inf)
-        kmax = np.argmax(marg, axis=1)
+        marg = margins(s.ev)
+        if not s.valid.all():
+            marg[~s.valid] = -np.inf
+        kmax = marg.argmax(axis=1)
         r_ = np.arange(len(todo))
         g = marg[r_, kmax]
-        ref = np.stack([best[t].vec[kbest[t]] for t in todo])
-        with np.errstate(divide="ignore", invalid="ignore"):     # padded entries are zero (not valid)
-            overlap = np.abs(np.sum(ref.conj()[:, None, :] * s.vec, axis=-1)) ** 2 / (
-                np.sum(np.abs(s.vec) ** 2, axis=-1) * np.sum(np.abs(ref) ** 2, axis=-1)[:, None])
-        k = np.where(g >= 0, kmax, np.argmax(np.where(s.valid, overlap, -1.0), axis=1))
-        r, dr = marg[r_, k], s.d.real[r_, k]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            steps = np.where((dr != 0) & np.isfinite(dr), -r / np.where(dr != 0, dr, 1.0), np.inf)
+        k = kmax.copy()
+        stable_rows = np.flatnonzero(g < 0)
+        if stable_rows.size:
+            # on the stable side the crossing eigenvalue is the one most like (MAC) the most unstable one
+            # at the unstable end of the bracket
+            ref = np.stack([best[todo[u]].vec[kbest[todo[u]]] for u in stable_rows.tolist()])
+            vec = s.vec[stable_rows]
+            with np.errstate(divide="ignore", invalid="ignore"):     # padded entries are zero (not valid)
+                overlap = np.abs(np.sum(ref.conj()[:, None, :] * vec, axis=-1)) ** 2 / (
+                    np.sum(np.abs(vec) ** 2, axis=-1) * np.sum(np.abs(ref) ** 2, axis=-1)[:, None])
+            overlap[~s.valid[stable_rows]] = -1.0
+            k[stable_rows] = overlap.argmax(axis=1)
+        r, dr = marg[r_, k].tolist(), s.d.real[r_, k].tolist()
+        steps = [-ru / du if du != 0 and math.isfinite(du) else math.inf for ru, du in zip(r, dr)]
         checks, later = [], []
         for u, t in enumerate(todo):
-            vt, gt, step = v[t], float(g[u]), float(steps[u])
+            vt, gt, step = v[t], float(g[u]), steps[u]
             if gt <= 0:
                 lo[t] = vt
             else:
