@@ -42,6 +42,16 @@ def _common(p: argparse.ArgumentParser, formats=("table", "json")) -> None:
     p.add_argument("--format", choices=formats, default="table", help="output format (default table)")
 
 
+def _verify_arg(text: str):
+    """``--verify``: a number of speeds or ``auto``."""
+    if text.strip() == "auto":
+        return "auto"
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of speeds or 'auto', got {text!r}") from None
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="railstab", description="Stability of railway vehicles by Lagrange equations of the "
                 "first kind: eigenvalues, mode shapes, verdict.",
@@ -71,9 +81,10 @@ def _parser() -> argparse.ArgumentParser:
                     "re-stabilisation)")
     cs.add_argument("--method", choices=("nullspace", "projector"), default="nullspace",
                     help="formulation (default nullspace: fewer states, same physical eigenvalues)")
-    cs.add_argument("--verify", type=int, default=200, metavar="N",
+    cs.add_argument("--verify", type=_verify_arg, default="auto", metavar="N|auto",
                     help="check max Re p on N speeds below the result (eigenvalues only) for windows of "
-                         "instability too narrow for the scan (default 200; 0 to skip)")
+                         "instability too narrow for the scan (default auto: about as many as cost the "
+                         "search's own eigen-analyses, 8 to 200; 0 to skip)")
     cs.add_argument("--plot", metavar="FILE", help="plot Re p against speed with the crossings (png, svg, pdf)")
 
     sw = sub.add_parser("sweep", help="all physical eigenvalues over a speed grid, modes tracked",
@@ -129,7 +140,7 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--range", dest="speed_range", default=DEFAULT_RANGE, metavar="VMIN:VMAX",
                     help=f"speed range of the critical-speed search (default {DEFAULT_RANGE})")
     st.add_argument("--tol", type=float, default=1e-6, help="relative tolerance (default 1e-6)")
-    st.add_argument("--verify", type=int, default=0, metavar="N",
+    st.add_argument("--verify", type=_verify_arg, default=0, metavar="N|auto",
                     help="also check max Re p at N speeds below each point's result (eigenvalues only): a guard "
                          "against windows of instability too narrow for the dip test, about N x 0.05 ms a point "
                          "(default 0; the critical-speed command uses 200)")
@@ -219,8 +230,9 @@ def _cmd_critical(args) -> int:
     _check_plot_path(args.plot)
     lo, hi = _range(args.speed_range)
     model = _load(args)
-    if not 0 <= args.verify <= 100_000:
-        raise RequestError(f"--verify: expected 0 to 100000 speeds, got {args.verify}")
+    from .analysis.critical.solver import check_verify
+
+    check_verify(args.verify, "--verify")
     res = critical_speed(model, lo, hi, tol=args.tol, method=args.method, all_crossings=args.all,
                          verify=args.verify)
     print(to_json(res.to_dict()) if args.format == "json" else critical_table(res))

@@ -3,7 +3,8 @@
 At the critical speed V_c the crossing eigenvalue has Re p(V_c, theta) = 0.  Differentiating,
 
     dV_c/dtheta = - Re(dp/dtheta) / Re(dp/dV),
-    dp/dtheta = w^H (dA/dtheta) v / (w^H v),     dp/dV = w^H A'(V) v / (w^H v),
+    dp/dtheta = w^H (dA/dtheta) v / (w^H v),     dp/dV = w^H A'(V) v / (w^H v)
+    (:func:`railstab.linear.eigen.eigenvalue_derivatives` for both),
 
 with v, w the right and left eigenvectors of the projector's state matrix A (whose
 coordinates q do not depend on the parameters), A'(V) = dA/dV from the formulation's family,
@@ -20,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import RailstabError, RequestError
-from ..linear.eigen import eig_lr
+from ..linear.eigen import eig_lr, eigenvalue_derivatives
 from ..linear.formulation import formulate
 from ..mechanics.assembly import assemble
 from ..model import Model, load_model
@@ -117,9 +118,7 @@ def sensitivity(model: Model | str, vmin, vmax, parameters=None, variant=None, o
     w, vr, vl = eig_lr(form.state_matrix(vc))
     target = 1j * crit.critical.eigenvalue.imag
     k = int(np.argmin(np.abs(w - target)))
-    v, u = vr[:, k], vl[:, k]
-    den = np.vdot(u, v)
-    dpdv = np.vdot(u, form.derivative(vc) @ v) / den
+    dpdv = eigenvalue_derivatives(form.derivative(vc), w, vr, vl)[k]
     values = numeric_parameters(model)
     names = list(parameters) if parameters else list(values)
     derivs, elas, skipped = {}, {}, {}
@@ -136,7 +135,7 @@ def sensitivity(model: Model | str, vmin, vmax, parameters=None, variant=None, o
             skipped[name] = str(exc)
             continue
         da = (plus - minus) / (2 * h)
-        dpdt = np.vdot(u, da @ v) / den
+        dpdt = eigenvalue_derivatives(da, w, vr, vl)[k]
         d = -dpdt.real / dpdv.real
         derivs[name] = float(d)
         elas[name] = float(d * theta / vc)

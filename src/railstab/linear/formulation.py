@@ -150,6 +150,10 @@ class InverseSpeedFamily:
         self.inverse_speed = a1[None] if a1.ndim == 2 else a1
         self.cluster = int(cluster)
         self.shape_map = shapes
+        # A1 acts on the leading block of states only (the velocities, the creep damping): the
+        # rows and columns beyond it are zero, which products with dA/dV need not visit
+        nz = np.flatnonzero(np.any(self.inverse_speed != 0, axis=(0, 1)) | np.any(self.inverse_speed != 0, axis=(0, 2)))
+        self._lead = int(nz.max()) + 1 if nz.size else 0
 
     @property
     def systems(self) -> int:
@@ -175,6 +179,17 @@ class InverseSpeedFamily:
         """dA/dV = -A1 / V^2 of system ``systems[i]`` at ``speeds[i]``, shape (K, S, S)."""
         idx, v = self._rows(systems, speeds)
         return self.inverse_speed[idx] * (-1.0 / (v * v))[:, None, None]
+
+    def derivative_products(self, left_rows, right_rows, speeds, systems=None) -> np.ndarray:
+        """w^H (dA/dV) v for eigenvectors given as rows (K, m, S), per row (K, m): the numerator of
+        dp/dV, with the products restricted to the block where A1 is not zero."""
+        idx, v = self._rows(systems, speeds)
+        b = self._lead
+        if b == 0:
+            return np.zeros(right_rows.shape[:2], dtype=complex)
+        a1 = self.inverse_speed[idx, :b, :b] * (-1.0 / (v * v))[:, None, None]
+        x = right_rows[..., :b] @ a1.transpose(0, 2, 1)
+        return (left_rows[..., :b].conj() * x).sum(axis=-1)
 
     def shapes(self, vectors, eigenvalues, speeds, systems=None) -> np.ndarray:
         """Mode shapes in q (K, n, m), up to scale, of eigenvectors (K, S, m)."""
@@ -301,11 +316,6 @@ def zero_multiplicity(a: np.ndarray, tol: float = ZERO_RANK_TOL) -> int:
         if null.shape[1] <= z.shape[1] or null.shape[1] == size:
             return max(null.shape[1], z.shape[1])
         z = null
-
-
-def _scaled(x, lower):
-    """L^-1 x L^-T of each matrix of a stack (M = L L^T), by two solves."""
-    return np.linalg.solve(lower, np.swapaxes(np.linalg.solve(lower, x), -1, -2)).swapaxes(-1, -2)
 
 
 def _scaled_many(mats, lower):

@@ -25,7 +25,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..analysis.critical import CriticalSpeedSolver, SearchSettings, check_range, search
-from ..analysis.critical.solver import label_results
+from ..analysis.critical.solver import check_verify, label_results
 from ..analysis.labels import coordinate_scales, mode_labels
 from ..errors import RailstabError, RequestError
 from ..linear.eigen import eig_stack, normalise_shape
@@ -201,14 +201,14 @@ class CriticalSpeeds(Evaluator):
         m/s.
     tol : float
         Relative tolerance on the critical speed.
-    verify : int
+    verify : int or "auto"
         Speeds of the eigenvalue-only check below each result.
     """
 
     vmin: float = 1.0
     vmax: float = 100.0
     tol: float = 1e-6
-    verify: int = 0
+    verify: int | str = 0
 
     columns = ("critical_speed", "frequency_hz", "label", "status")
     floats = ("critical_speed", "frequency_hz")
@@ -216,8 +216,7 @@ class CriticalSpeeds(Evaluator):
     def check(self) -> None:
         if not 0 < self.tol < 0.1:
             raise RequestError(f"--tol: expected a tolerance between 0 and 0.1, got {self.tol!r}")
-        if not (isinstance(self.verify, int) and 0 <= self.verify <= 100_000):
-            raise RequestError(f"--verify: expected 0 to 100000 speeds, got {self.verify!r}")
+        check_verify(self.verify, "--verify")
         self.vmin, self.vmax = check_range(float(self.vmin), float(self.vmax), self.tol)
 
     def fingerprint(self) -> list:

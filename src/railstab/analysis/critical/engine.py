@@ -47,8 +47,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...linear.eigen import eig_real_stack, eigenvalue_derivative_rows, eigenvector_rows, eigvals_stack
-from ...linear.stability import MAX_EIGENVALUE, NEUTRAL_TOL, cluster_mask, is_hopf, margins
+from ...linear.eigen import eig_real_stack, eigenvector_rows, eigvals_stack
+from ...linear.stability import MAX_EIGENVALUE, NEUTRAL_TOL, cluster_mask, is_hopf, macs, margins
 from .kernels import hermite_bracket_root, hermite_interior_max, pair_modes, scan_speeds
 
 __all__ = ["SearchSettings", "Found", "SystemSearch", "search", "SCAN_RATIO", "MAX_SPLITS", "DIP_MARGIN",
@@ -67,6 +67,13 @@ MIN_SPLIT = 1e-3
 MAX_ITER = 60
 #: Most restarts of the search from instabilities the verification finds.
 VERIFY_ROUNDS = 8
+#: State matrices (with eigenvectors) formed at a time, bytes: memory stays bounded for large models.
+CHUNK_BYTES = 64e6
+#: ``verify="auto"``: this many eigenvalue-only checks per eigen-analysis the search spent (an
+#: eigenvalue-only dgeev costs about 0.4 of one with both eigenvectors), so the check costs about
+#: as much as the search itself; at least :data:`VERIFY_MIN`, at most :data:`VERIFY_MAX`.
+VERIFY_PER_ANALYSIS = 2.5
+VERIFY_MIN, VERIFY_MAX = 8, 200
 
 
 @dataclass
@@ -79,13 +86,14 @@ class SearchSettings:
         Relative tolerance on the critical speed.
     all_crossings : bool
         Locate every crossing in the range, not only the first loss of stability.
-    verify : int
-        Speeds of the eigenvalue-only check below the result (0: none).
+    verify : int or "auto"
+        Speeds of the eigenvalue-only check below the result (0: none; ``"auto"``: about as many
+        as cost the search's own eigen-analyses, :data:`VERIFY_PER_ANALYSIS`).
     """
 
     tol: float = 1e-6
     all_crossings: bool = False
-    verify: int = 0
+    verify: int | str = 0
     scan_ratio: float | None = None
     max_splits: int | None = None
     dip_margin: float | None = None
@@ -93,7 +101,7 @@ class SearchSettings:
     max_iter: int | None = None
 
     def resolved(self) -> "SearchSettings":
-        return SearchSettings(self.tol, self.all_crossings, int(self.verify),
+        return SearchSettings(self.tol, self.all_crossings, self.verify if self.verify == "auto" else int(self.verify),
                               SCAN_RATIO if self.scan_ratio is None else self.scan_ratio,
                               MAX_SPLITS if self.max_splits is None else self.max_splits,
                               DIP_MARGIN if self.dip_margin is None else self.dip_margin,
@@ -223,11 +231,23 @@ class _Engine:
         self.count = np.zeros(family.systems, dtype=int)
         self.doubt = np.zeros(family.systems, dtype=bool)
 
+    def _chunks(self, k: int):
+        """Slices of at most :data:`CHUNK_BYTES` of state matrices (with their eigenvectors)."""
+        s = self.family.states
+        per = max(1, int(CHUNK_BYTES // (24 * s * s + 1)))
+        return [slice(i, min(i + per, k)) for i in range(0, k, per)]
+
     def analyse(self, idx, speed) -> list[_Sample]:
         idx = np.asarray(idx, dtype=int)
         speed = np.asarray(speed, dtype=float)
         for i in idx.tolist():
             self.count[i] += 1
+        out: list[_Sample] = []
+        for sl in self._chunks(idx.size):
+            out += self._analyse(idx[sl], speed[sl])
+        return out
+
+    def _analyse(self, idx, speed) -> list[_Sample]:
         fam = self.family
         wr, wi, v = eig_real_stack(fam.state_matrices(speed, idx))
         valid = wi >= 0
@@ -249,7 +269,7 @@ class _Engine:
         s = v.shape[-1]
         both = eigenvector_rows(np.repeat(im, 2, axis=0), v.reshape(2 * k, s, s), np.repeat(cols, 2, axis=0))
         vr_rows, vl_rows = both[0::2], both[1::2]
-        d = eigenvalue_derivative_rows(fam.derivatives(speed, idx), vr_rows, vl_rows)
+        d = eigenvalue_derivative_rows(fam, speed, idx, vr_rows, vl_rows)
         g = margins(ev)
         if k > 1 and m:
             g[np.arange(m) >= counts[:, None]] = -np.inf
@@ -260,14 +280,30 @@ class _Engine:
     def max_margin(self, idx, speed) -> np.ndarray:
         """g = max (Re p - NEUTRAL_TOL |p|) over the physical eigenvalues (eigenvalues only)."""
         idx = np.asarray(idx, dtype=int)
+        speed = np.asarray(speed, dtype=float)
         np.add.at(self.count, idx, 1)
-        w = eigvals_stack(self.family.state_matrices(np.asarray(speed, dtype=float), idx))
+        w = np.concatenate([eigvals_stack(self.family.state_matrices(speed[sl], idx[sl]))
+                            for sl in self._chunks(idx.size)]) if idx.size else np.zeros((0, self.family.states))
         phys = np.ones(w.shape, dtype=bool)
         if self.family.cluster:
             inside, ambiguous = cluster_mask(w, self.family.cluster)
             phys = ~inside
             self.doubt[idx[ambiguous]] = True
         return np.where(phys, margins(w), -np.inf).max(axis=1, initial=-np.inf)
+
+
+def eigenvalue_derivative_rows(family, speed, idx, vr_rows, vl_rows) -> np.ndarray:
+    """dp/dV = w^H A'(V) v / (w^H v) of eigenvectors given as rows (K, m, S), from the family's
+    products where it offers them (sums along contiguous rows: the same for a system alone or in
+    a stack)."""
+    if hasattr(family, "derivative_products"):
+        num = family.derivative_products(vl_rows, vr_rows, speed, idx)
+    else:
+        x = vr_rows @ family.derivatives(speed, idx).transpose(0, 2, 1)
+        num = (vl_rows.conj() * x).sum(axis=-1)
+    den = (vl_rows.conj() * vr_rows).sum(axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return num / den
 
 
 def _crossing(s: _Sample, k: int, speed: float, step: float, direction: str = "destabilising") -> Found:
@@ -366,10 +402,8 @@ def _locate(eng: _Engine, idx, a: list, b: list, st: SearchSettings, pairs=None)
             # at the unstable end of the bracket
             ref = np.stack([best[todo[u]].vec[kbest[todo[u]]] for u in stable_rows.tolist()])
             vec = s.vec[stable_rows]
-            with np.errstate(divide="ignore", invalid="ignore"):     # padded entries are zero (not valid)
-                overlap = np.abs(np.sum(ref.conj()[:, None, :] * vec, axis=-1)) ** 2 / (
-                    np.sum(np.abs(vec) ** 2, axis=-1) * np.sum(np.abs(ref) ** 2, axis=-1)[:, None])
-            overlap[~s.valid[stable_rows]] = -1.0
+            overlap = macs(ref[:, None, :], vec)
+            overlap[~s.valid[stable_rows]] = -1.0        # padded entries
             k[stable_rows] = overlap.argmax(axis=1)
         r, dr = marg[r_, k].tolist(), s.d.real[r_, k].tolist()
         steps = [-ru / du if du != 0 and math.isfinite(du) else math.inf for ru, du in zip(r, dr)]
@@ -614,11 +648,19 @@ def _all_crossings(eng, walks, splitting, ia, ib, ok, st, requests) -> None:
         w.crossings += mine
 
 
+def verify_speeds(setting, evaluations: int) -> int:
+    """The number of speeds of the verification: ``setting``, or for ``"auto"`` about as many
+    eigenvalue-only checks as cost the ``evaluations`` eigen-analyses of the search."""
+    if setting == "auto":
+        return int(min(VERIFY_MAX, max(VERIFY_MIN, round(VERIFY_PER_ANALYSIS * evaluations))))
+    return int(setting)
+
+
 def _verify(eng: _Engine, walks: list, results: list, vmin: float, vmax: float, st: SearchSettings,
             failed: set) -> None:
     """Step 6: max Re p at ``verify`` speeds below each result; the search resumes from an instability found."""
-    n = st.verify
-    todo = list(walks)
+    sizes = {w.system: verify_speeds(st.verify, int(eng.count[w.system])) for w in walks}
+    todo = [w for w in walks if sizes[w.system] > 0]
     for _ in range(VERIFY_ROUNDS):
         if not todo:
             break
@@ -626,17 +668,18 @@ def _verify(eng: _Engine, walks: list, results: list, vmin: float, vmax: float, 
         for w in todo:
             first = next((c for c in sorted(w.crossings, key=lambda c: c.speed)
                           if c.direction == "destabilising"), None)
-            grids.append(np.geomspace(vmin, first.speed if first else vmax, n + 2)[1:-1])
-        idx = np.repeat([w.system for w in todo], n)
-        g = eng.max_margin(idx, np.concatenate(grids)).reshape(len(todo), n)
-        for w in todo:
-            results[w.system].verification += n
-        hits = []
-        for t, w in enumerate(todo):
-            j = np.flatnonzero(g[t] > 0)
+            grids.append(np.geomspace(vmin, first.speed if first else vmax, sizes[w.system] + 2)[1:-1])
+        idx = np.concatenate([np.full(g.size, w.system) for w, g in zip(todo, grids)])
+        g_all = eng.max_margin(idx, np.concatenate(grids))
+        hits, start = [], 0
+        for w, grid in zip(todo, grids):
+            g = g_all[start:start + grid.size]
+            start += grid.size
+            results[w.system].verification += grid.size
+            j = np.flatnonzero(g > 0)
             if j.size:
                 j = int(j[0])
-                hits.append((w, float(grids[t][j - 1]) if j else vmin, float(grids[t][j])))
+                hits.append((w, float(grid[j - 1]) if j else vmin, float(grid[j])))
         if not hits:
             break
         ends = eng.analyse([w.system for w, _, _ in hits] * 2, [x for _, x, _ in hits] + [y for _, _, y in hits])

@@ -21,7 +21,7 @@ from ..labels import coordinate_scales, mode_labels
 from .result import Crossing, CriticalSpeed, frequency_hz
 from .engine import SearchSettings, SystemSearch, search
 
-__all__ = ["CriticalSpeedSolver", "critical_speed", "check_range", "label_results"]
+__all__ = ["CriticalSpeedSolver", "critical_speed", "check_range", "check_verify", "label_results"]
 
 
 def check_range(vmin, vmax, tol) -> tuple[float, float]:
@@ -46,6 +46,14 @@ def check_range(vmin, vmax, tol) -> tuple[float, float]:
         raise RequestError(f"the speed range must lie within {MIN_SPEED:g} to {MAX_SPEED:g} m/s, "
                            f"got {lo:g} to {hi:g}")
     return float(lo), float(hi)
+
+
+def check_verify(verify, what: str = "verify") -> None:
+    """Refuse a verification setting that is neither a number of speeds (0 to 100000) nor "auto"."""
+    if verify == "auto":
+        return
+    if isinstance(verify, bool) or not (isinstance(verify, int) and 0 <= verify <= 100_000):
+        raise RequestError(f"{what}: expected 0 to 100000 speeds or 'auto', got {verify!r}")
 
 
 def label_results(model: Model, family, results: list[SystemSearch], scales: np.ndarray, systems=None) -> list:
@@ -135,11 +143,11 @@ class CriticalSpeedSolver:
         self.formulation: Formulation = formulate(assemble(model), method, deflated=method == "nullspace")
         self._scales = None
 
-    def solve(self, vmin, vmax, tol: float = 1e-6, all_crossings: bool = False, verify: int = 0) -> CriticalSpeed:
+    def solve(self, vmin, vmax, tol: float = 1e-6, all_crossings: bool = False, verify: int | str = 0
+              ) -> CriticalSpeed:
         """The critical speed in [vmin, vmax] (m/s, or strings with units); see :func:`critical_speed`."""
         vmin, vmax = check_range(vmin, vmax, tol)
-        if not (isinstance(verify, int) and 0 <= verify <= 100_000):
-            raise RequestError(f"verify: expected 0 to 100000 speeds, got {verify!r}")
+        check_verify(verify)
         family = self.formulation.family
         r = search(family, vmin, vmax, SearchSettings(tol=tol, all_crossings=all_crossings, verify=verify))[0]
         if self._scales is None:
@@ -150,7 +158,7 @@ class CriticalSpeedSolver:
 
 def critical_speed(model: Model | str, vmin, vmax, tol: float = 1e-6,
                    method: str = "nullspace", all_crossings: bool = False, variant: str | None = None,
-                   overrides=(), verify: int = 0) -> CriticalSpeed:
+                   overrides=(), verify: int | str = 0) -> CriticalSpeed:
     """The lowest speed in [vmin, vmax] at which the motion loses stability.
 
     Parameters
@@ -167,12 +175,14 @@ def critical_speed(model: Model | str, vmin, vmax, tol: float = 1e-6,
     all_crossings : bool
         Locate every crossing in the range (a second mode, re-stabilisation),
         not only the first loss of stability.
-    verify : int
+    verify : int or "auto"
         Also check max Re p on this many speeds (geometric grid, eigenvalues only) below the
         result, and restart from any instability found there: a guard against windows of
-        instability too narrow or shallow for the Hermite dip test (they are rare; the command
-        line uses a number that scales with the model, see ``docs/performance.md``).  Counted
-        in ``evaluations``.
+        instability too narrow or shallow for the Hermite dip test (they are rare).  ``"auto"``
+        (the command line's default) takes about as many speeds as cost the search's own
+        eigen-analyses (2.5 per analysis, 8 to 200), so the check never costs much more than
+        the search, whatever the model's size (``docs/performance.md``).  Counted in
+        ``evaluations``.
 
     Returns
     -------
