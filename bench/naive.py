@@ -10,7 +10,8 @@ import numpy as np
 import scipy.linalg
 
 
-def naive_state_matrix(model, speed):
+def naive_matrices(model, speed):
+    """M, B, C, F (at ``speed``), K and the rows of L, with straightforward loops."""
     coords = model.coordinates
     n = len(coords)
     ix = {c: i for i, c in enumerate(coords)}
@@ -74,9 +75,14 @@ def naive_state_matrix(model, speed):
             K[jy, jy] += w.gravitational_lateral
         if jz is not None:
             K[jz, jz] += w.gravitational_yaw
+    return M, B, C, F, K, (np.array(rows) if rows else np.zeros((0, n)))
+
+
+def naive_state_matrix(model, speed):
+    M, B, C, F, K, L = naive_matrices(model, speed)
+    n = M.shape[0]
     Minv = np.linalg.inv(M)
-    if rows:
-        L = np.array(rows)
+    if L.shape[0]:
         Q = np.eye(n) - Minv @ L.T @ np.linalg.inv(L @ Minv @ L.T) @ L
     else:
         Q = np.eye(n)

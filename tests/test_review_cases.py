@@ -65,7 +65,7 @@ def test_zero_wheel_transverse_radius_is_a_model_error():
 
 @pytest.mark.parametrize("value", [10**400, "2**2000 kg"])
 def test_numbers_too_large_for_a_float(value):
-    with pytest.raises(ModelError, match="finite|too large"):
+    with pytest.raises(ModelError, match="finite|too large|cannot read"):
         load_model("wheelset", overrides=[("wheelsets.ws.mass", value)])
 
 

@@ -9,15 +9,34 @@ Pipeline: model file -> :func:`load_model` (validated :class:`Model`, :mod:`rail
 :mod:`railstab.study`; tables, JSON and CSV in :mod:`railstab.report`.
 """
 
-from .analysis.critical import CriticalSpeed, CriticalSpeedSolver, critical_speed
-from .analysis.modal import ModalAnalysis, Mode, modes
-from .analysis.spectra import Spectrum, spectrum
-from .analysis.tracking import Sweep, sweep
-from .errors import ModelError, RailstabError, RailstabWarning, RequestError
-from .linear.formulation import Formulation, formulate
-from .mechanics.assembly import SystemMatrices, assemble
-from .mechanics.contact.creep import hertz_contact, kalker_coefficients
-from .model import Model, bundled_models, load_model, model_from_dict
+from importlib import import_module
+
+#: Public name -> the module that defines it (imported when the name is first used, so that the
+#: command line loads only what a command needs).
+_WHERE = {
+    "CriticalSpeed": "analysis.critical", "CriticalSpeedSolver": "analysis.critical",
+    "critical_speed": "analysis.critical", "ModalAnalysis": "analysis.modal", "Mode": "analysis.modal",
+    "modes": "analysis.modal", "Spectrum": "analysis.spectra", "spectrum": "analysis.spectra",
+    "Sweep": "analysis.tracking", "sweep": "analysis.tracking", "ModelError": "errors",
+    "RailstabError": "errors", "RailstabWarning": "errors", "RequestError": "errors",
+    "Formulation": "linear.formulation", "formulate": "linear.formulation",
+    "SystemMatrices": "mechanics.assembly", "assemble": "mechanics.assembly",
+    "hertz_contact": "mechanics.contact.creep", "kalker_coefficients": "mechanics.contact.creep",
+    "Model": "model", "bundled_models": "model", "load_model": "model", "model_from_dict": "model",
+}
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        value = getattr(import_module(f".{_WHERE[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'railstab' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_WHERE))
+
 
 __version__ = "0.1.0"
 

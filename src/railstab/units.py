@@ -1,19 +1,25 @@
 """Quantities with units: strings such as ``"100 km/h"`` converted to SI with a dimension check.
 
-pint is imported only when a string actually has to be parsed, so a model that
-gives plain SI numbers never pays for it.
+A quantity is read by a strict grammar: one number (digits, an optional decimal point and an
+optional exponent), then a unit expression of symbols joined by ``*``, ``/`` or a space, each
+with an optional small integer power (``^2``, ``**2``).  Anything else is refused with what
+was read, never reinterpreted: digit grouping (``"3 646 000 N/m"``), decimal commas
+(``"1022,5 kg"``) and powers of numbers (``"9**9**9 kg"``) are errors.  The common units of
+vehicle dynamics (SI with prefixes, tonnes, tonne-force, hours, km/h, ...) are known here;
+a symbol outside that table is looked up in pint (imported then, and only then).
 """
 
 from __future__ import annotations
 
 import math
+import re
 from functools import lru_cache
 
 from .errors import ModelError
 
-__all__ = ["DIMENSIONS", "to_si", "parse_quantity", "parse_number", "parse_speed", "parse_range"]
+__all__ = ["DIMENSIONS", "to_si", "parse_quantity", "parse_number", "parse_speed", "parse_range", "UNITS"]
 
-# name -> (pint dimensionality as {base: exponent}, SI unit shown in messages)
+# name -> (dimensionality as {base: exponent}, SI unit shown in messages)
 DIMENSIONS: dict[str, tuple[dict[str, int], str]] = {
     "dimensionless": ({}, "1"),
     "length": ({"[length]": 1}, "m"),
@@ -29,44 +35,126 @@ DIMENSIONS: dict[str, tuple[dict[str, int], str]] = {
     "angular_damping": ({"[mass]": 1, "[length]": 2, "[time]": -1}, "N*m*s/rad"),
 }
 
+_L, _M, _T = "[length]", "[mass]", "[time]"
+#: Units read without pint: symbol -> (factor to SI, dimensionality).  SI prefixes apply to the
+#: symbols of :data:`_PREFIXED`; the gram's prefixes to ``g``.
+UNITS: dict[str, tuple[float, dict[str, int]]] = {
+    "m": (1.0, {_L: 1}), "g": (1e-3, {_M: 1}), "s": (1.0, {_T: 1}), "N": (1.0, {_M: 1, _L: 1, _T: -2}),
+    "Pa": (1.0, {_M: 1, _L: -1, _T: -2}), "J": (1.0, {_M: 1, _L: 2, _T: -2}), "W": (1.0, {_M: 1, _L: 2, _T: -3}),
+    "Hz": (1.0, {_T: -1}), "rad": (1.0, {}), "deg": (math.pi / 180.0, {}), "t": (1e3, {_M: 1}),
+    "tonne": (1e3, {_M: 1}), "tf": (9806.65, {_M: 1, _L: 1, _T: -2}), "kgf": (9.80665, {_M: 1, _L: 1, _T: -2}),
+    "h": (3600.0, {_T: 1}), "hr": (3600.0, {_T: 1}), "min": (60.0, {_T: 1}), "bar": (1e5, {_M: 1, _L: -1, _T: -2}),
+    "kph": (1 / 3.6, {_L: 1, _T: -1}), "mph": (0.44704, {_L: 1, _T: -1}), "inch": (0.0254, {_L: 1}),
+    "ft": (0.3048, {_L: 1}), "lb": (0.45359237, {_M: 1}), "percent": (0.01, {}), "%": (0.01, {}),
+}
+_PREFIXES = {"p": 1e-12, "n": 1e-9, "u": 1e-6, "µ": 1e-6, "m": 1e-3, "c": 1e-2, "d": 1e-1, "k": 1e3, "M": 1e6,
+             "G": 1e9, "T": 1e12}
+_PREFIXED = ("m", "g", "s", "N", "Pa", "J", "W", "Hz", "rad")
+#: Largest power a unit may be raised to.
+MAX_POWER = 4
+
+_NUMBER = re.compile(r"\s*([+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)")
+_FACTOR = re.compile(r"([A-Za-zµ%]+)(?:(?:\^|\*\*)([+-]?\d+))?")
+
+
+def _unit(symbol: str):
+    if symbol in UNITS:
+        return UNITS[symbol]
+    for prefix, scale in _PREFIXES.items():
+        rest = symbol[len(prefix):]
+        if symbol.startswith(prefix) and rest in _PREFIXED:
+            f, dims = UNITS[rest]
+            return f * scale, dims
+    return None
+
+
+def _grammar(text: str):
+    """(magnitude, [(symbol, power)]) of a quantity written by the strict grammar; ValueError else."""
+    m = _NUMBER.match(text)
+    if not m:
+        raise ValueError("expected a number first")
+    value = float(m.group(1))
+    rest = text[m.end():].strip()
+    factors: list[tuple[str, int]] = []
+    sign = 1
+    while rest:
+        f = _FACTOR.match(rest)
+        if not f:
+            hint = ""
+            if re.match(r"[\d,.]", rest):
+                hint = "; write one number: no digit grouping and a decimal point, not a comma (e.g. 3646000 or 3.646e6)"
+            raise ValueError(f"cannot read {rest!r} after the number {m.group(1)}{hint}")
+        power = int(f.group(2)) if f.group(2) else 1
+        if abs(power) > MAX_POWER:
+            raise ValueError(f"a unit power of {power} (at most {MAX_POWER})")
+        factors.append((f.group(1), sign * power))
+        rest = rest[f.end():].lstrip()
+        if not rest:
+            break
+        op = rest[0]
+        if op == "*" and not rest.startswith("**"):
+            sign, rest = 1, rest[1:].lstrip()
+        elif op == "/":
+            sign, rest = -1, rest[1:].lstrip()
+        elif _FACTOR.match(rest):
+            sign = 1                                  # "N m": a product
+        else:
+            raise ValueError(f"cannot read {rest!r} in the unit")
+        if not rest:
+            raise ValueError("a unit expression ends with an operator")
+    return value, factors
+
 
 @lru_cache(maxsize=1)
 def _registry():
-    import pint  # deferred: costs about 0.1 s
+    import sys
 
+    hidden = "dask" not in sys.modules
+    if hidden:           # pint looks for dask when it is installed (0.1 s): railstab needs none of it
+        sys.modules["dask"] = None
+    try:
+        import pint
+    finally:
+        if hidden:
+            sys.modules.pop("dask", None)
     try:  # pint's own cache of its parsed definitions (user cache folder) saves about 0.3 s a run
         return pint.UnitRegistry(cache_folder=":auto:")
     except Exception:  # noqa: BLE001 - no writable cache folder: parse the definitions every time
         return pint.UnitRegistry()
 
 
+def _pint_unit(symbol: str):
+    import pint
+
+    try:
+        q = _registry().Quantity(1.0, symbol).to_base_units()
+    except (pint.errors.PintError, AttributeError, TypeError, ValueError):
+        return None
+    return float(q.magnitude), {str(k): int(v) for k, v in q.dimensionality.items()}
+
+
 @lru_cache(maxsize=4096)
 def parse_quantity(text: str) -> tuple[float, tuple[tuple[str, int], ...]]:
-    """Parse ``text`` with pint and return (SI magnitude, dimensionality).
+    """Parse ``text`` by the strict grammar of this module; return (SI magnitude, dimensionality).
 
     Raises
     ------
     ValueError
-        If the text is not a number with known units.
+        If the text is not one number followed by a known unit expression.
     """
-    import pint
-
-    ureg = _registry()
-    try:
-        q = ureg.Quantity(text)
-    except pint.errors.PintError as exc:
-        raise ValueError(str(exc)) from None
-    except Exception:  # pint's parser raises assorted errors on text that is no quantity
-        raise ValueError("not a number with units") from None
-    q = q.to_base_units()
-    mag = q.magnitude
-    if not isinstance(mag, (int, float)):
-        raise ValueError("not a single number")
-    dims = tuple(sorted((str(k), int(v)) for k, v in q.dimensionality.items()))
-    try:
-        return float(mag), dims
-    except OverflowError:
-        raise ValueError("a number too large") from None
+    value, factors = _grammar(text)
+    dims: dict[str, int] = {}
+    for symbol, power in factors:
+        unit = _unit(symbol) or _pint_unit(symbol)
+        if unit is None:
+            raise ValueError(f"unknown unit {symbol!r}")
+        factor, d = unit
+        value *= factor ** power
+        for k, e in d.items():
+            dims[k] = dims.get(k, 0) + e * power
+    if not math.isfinite(value):
+        raise ValueError("a number too large")
+    return float(value), tuple(sorted((k, v) for k, v in dims.items() if v))
 
 
 def _dimension_name(dims: dict) -> str:

@@ -16,7 +16,7 @@ from typing import Any
 from ..errors import ModelError
 from .checks import check_keys, suggest
 
-__all__ = ["bundled_models", "read_source", "parse_override", "apply_override", "apply_variant", "copy_tree",
+__all__ = ["bundled_models", "bundled_names", "read_source", "parse_override", "apply_override", "apply_variant", "copy_tree",
            "TOP_KEYS", "LISTS"]
 
 TOP_KEYS = ("model", "parameters", "bodies", "wheelsets", "connections", "constraints", "variants")
@@ -41,10 +41,16 @@ def bundled_models() -> dict[str, dict]:
     return out
 
 
+def bundled_names() -> list[str]:
+    """The names of the bundled models (without reading them)."""
+    return sorted(e.name[:-5] for e in _bundled_dir().iterdir() if e.name.endswith(".toml"))
+
+
 def read_source(source: str | Path) -> tuple[dict, str]:
+    """The raw model of a file or bundled model, and the label its messages use."""
     path = Path(source)
     if path.suffix != ".toml" and not path.exists():
-        names = bundled_models()
+        names = bundled_names()
         if str(source) in names:
             text = _bundled_dir().joinpath(f"{source}.toml").read_text()
             label = f"{source} (bundled)"

@@ -25,6 +25,7 @@ __all__ = [
     "hertz_contact",
     "HertzContact",
     "shear_modulus",
+    "complete_elliptic",
     "TABLE_G_MIN",
 ]
 
@@ -132,10 +133,24 @@ class HertzContact:
     max_pressure: float
 
 
-def _ellipk_e(e2: float) -> tuple[float, float]:
-    from scipy.special import ellipe, ellipk  # parameter m = e^2
+def complete_elliptic(m: float) -> tuple[float, float]:
+    """The complete elliptic integrals K(m) and E(m) of the parameter m = e^2 (0 <= m < 1), by the
+    arithmetic-geometric mean (Abramowitz & Stegun 17.6):
 
-    return float(ellipk(e2)), float(ellipe(e2))
+        a0 = 1, b0 = sqrt(1 - m), c0 = sqrt(m);  a' = (a + b) / 2, b' = sqrt(a b), c' = (a - b) / 2
+        K = pi / (2 a_N),  E = K (1 - sum_n 2^(n - 1) c_n^2)
+
+    (quadratic convergence; plain floats, so Hertz's ellipse needs no special-function library)."""
+    a, b, c = 1.0, math.sqrt(1.0 - m), math.sqrt(m)
+    total, weight = 0.5 * c * c, 0.5
+    for _ in range(60):
+        if abs(c) <= 1e-17 * a:
+            break
+        a, b, c = 0.5 * (a + b), math.sqrt(a * b), 0.5 * (a - b)
+        weight *= 2.0
+        total += weight * c * c
+    k = math.pi / (2.0 * a)
+    return k, k * (1.0 - total)
 
 
 def _bisect(f, lo: float, hi: float) -> float:
@@ -215,14 +230,12 @@ def hertz_contact(
         major = (3.0 * normal_load / (8.0 * small * e_star)) ** (1.0 / 3.0)
         minor = major
     else:
-        from scipy.special import ellipe, ellipk  # parameter m = e^2 (imported once per solve, not per step)
-
         def f(e2):  # small/large as a function of e^2
-            k, e = float(ellipk(e2)), float(ellipe(e2))
+            k, e = complete_elliptic(e2)
             return (k - e) / (e / (1.0 - e2) - k) - ratio
 
         e2 = _bisect(f, 0.0, 1.0)
-        k, e = _ellipk_e(e2)
+        k, e = complete_elliptic(e2)
         major = (3.0 * normal_load * (k - e) / (2.0 * math.pi * e_star * e2 * small)) ** (1.0 / 3.0)
         minor = major * math.sqrt(1.0 - e2)
     # the major semi-axis lies across the smaller curvature
