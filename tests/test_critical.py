@@ -154,6 +154,8 @@ def test_bad_ranges_are_refused():
             critical_speed("wheelset", lo, hi)
 
 
+from functools import lru_cache
+
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -162,13 +164,23 @@ from railstab import CriticalSpeedSolver
 _SOLVERS = {}
 
 
+@lru_cache(maxsize=None)
+def _first_crossing(name, lo=1.0, hi=120.0):
+    """The first loss of stability of a bundled model, by bisection on max Re p over the physical
+    eigenvalues of the projector's spectrum (a dense scan for the bracket): no search, no tracking."""
+    form = formulate(assemble(load_model(name)), "projector")
+    grid = np.geomspace(lo, hi, 600)
+    g = spectrum(form, grid).max_real
+    k = int(np.flatnonzero(g > 0)[0])
+    return dense_bisection(form, grid[k - 1], grid[k])
+
+
 @settings(max_examples=80, deadline=None, derandomize=True)
-@given(st.sampled_from([("cooperrider", 63.1262358), ("rigid-bogie", 79.1562140), ("wheelset", 90.5079278)]),
-       st.floats(0.01, 0.95), st.floats(1.05, 6.0))
-def test_first_crossing_is_found_whatever_the_range(case, lo_frac, hi_frac):
+@given(st.sampled_from(["cooperrider", "rigid-bogie", "wheelset"]), st.floats(0.01, 0.95), st.floats(1.05, 6.0))
+def test_first_crossing_is_found_whatever_the_range(name, lo_frac, hi_frac):
     # cooperrider re-stabilises at 85.7 m/s and loses stability again at 93 m/s: a coarse scan that
     # straddles the first window must not report the second crossing
-    name, expected = case
+    expected = _first_crossing(name)
     solver = _SOLVERS.setdefault(name, CriticalSpeedSolver(name))
     res = solver.solve(lo_frac * expected, hi_frac * expected)
     assert res.critical_speed == pytest.approx(expected, rel=2e-6)
@@ -235,4 +247,4 @@ def test_a_failed_search_leaves_no_stale_state():
     for _ in range(2):
         with pytest.raises(RequestError, match="speed range must lie within"):
             s.solve(1.0, 2e5, all_crossings=True)
-    assert s.solve(10.0, 100.0).critical_speed == pytest.approx(63.12624, rel=1e-6)
+    assert s.solve(10.0, 100.0).critical_speed == pytest.approx(_first_crossing("cooperrider"), rel=2e-6)

@@ -115,8 +115,8 @@ def test_an_unstable_mode_is_not_hidden_by_a_neutral_one():
            "connections": [{"name": "ka", "between": ["a", "ground"], "stiffness": {"x": 1e6}},
                            {"name": "kb", "between": ["b", "ground"], "stiffness": {"x": 1.0}, "damping": {"x": 1e-3}}]}
     res = modes(build(raw))
-    assert res.verdict == "stable" or res.verdict == "marginal"
-    assert not res.stable or res.verdict == "stable"
+    assert res.verdict == "marginal"          # ka has no damping: an undamped pair, exactly neutral
+    assert not res.stable
 
 
 def test_a_body_connected_to_nothing_is_warned_about():
@@ -135,7 +135,8 @@ def test_python_api_takes_speeds_with_units():
     assert set(a.shape(1)) == set(a.coordinates)
     from railstab import critical_speed
 
-    assert critical_speed("wheelset", "36 km/h", "360 km/h").critical_speed == pytest.approx(90.5079, rel=1e-5)
+    by_units = critical_speed("wheelset", "36 km/h", "360 km/h").critical_speed
+    assert by_units == pytest.approx(critical_speed("wheelset", 10.0, 100.0).critical_speed, rel=1e-9)
 
 
 def test_model_without_wheelsets_needs_no_speed(tmp_path, cli):

@@ -225,6 +225,30 @@ def test_resume_refuses_a_file_of_another_study(tmp_path):
         run_study("cooperrider", ["conicity"], sample_points(dists, 8, "sobol", seed=1), 3.0, 140.0, workers=0)
 
 
+@pytest.mark.parametrize("change", [{"vmax": 150.0}, {"vmin": 2.0}, {"tol": 1e-5}, {"verify": 20},
+                                    {"variant": "none"}, {"overrides": [("conicity", 0.2)]},
+                                    {"names": ["wheelsets.*.conicity"]}])
+def test_resume_refuses_a_study_with_other_settings(tmp_path, change):
+    # the same points, but another range, tolerance, verification, variant, override or name:
+    # the file's rows were computed with the others and must not be completed
+    from railstab import RequestError
+
+    out = tmp_path / "s.csv"
+    pts = sample_points([parse_sample("conicity~uniform(0.1,0.3)")], 6, "sobol", seed=1)
+    base = dict(vmin=3.0, vmax=140.0, tol=1e-6, verify=0, variant=None, overrides=[], names=["conicity"])
+    run_study("cooperrider", base["names"], pts, base["vmin"], base["vmax"], tol=base["tol"], output=out, chunk=2)
+    lines = out.read_text().splitlines()
+    out.write_text("\n".join(lines[:3]) + "\n")            # interrupted after two points
+    other = {**base, **change}
+    with pytest.raises(RequestError, match="written by another study"):
+        run_study("cooperrider", other["names"], pts, other["vmin"], other["vmax"], tol=other["tol"],
+                  verify=other["verify"], variant=other["variant"], overrides=other["overrides"], output=out,
+                  resume=True)
+    done = run_study("cooperrider", base["names"], pts, base["vmin"], base["vmax"], tol=base["tol"], output=out,
+                     resume=True)
+    assert done.evaluated == 4
+
+
 def test_studies_and_sensitivities_keep_the_set_overrides():
     st = run_study("cooperrider", ["conicity"], np.array([[0.15], [0.2]]), 10.0, 100.0, overrides=[("k1", 4e6)])
     m = load_model("cooperrider", overrides=[("k1", 4e6)])

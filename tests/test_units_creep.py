@@ -40,11 +40,19 @@ def _csv_rows():
     return list(csv.DictReader(path.read_text().splitlines()))
 
 
-@pytest.mark.parametrize("row", _csv_rows()[::3])
+@pytest.mark.parametrize("row", _csv_rows())
 def test_kalker_reproduces_table_nodes(row):
+    # every node, for the three Poisson ratios: at 0.25 and 0.5, C11 and C22 differ, so a swap shows
     c11, c22 = kalker_coefficients(float(row["a_over_b"]), float(row["poisson"]))
     assert c11 == pytest.approx(float(row["C11"]), rel=1e-9)
     assert c22 == pytest.approx(float(row["C22"]), rel=1e-9)
+
+
+@pytest.mark.parametrize("a_over_b, nu, c11, c22", [
+    # Kalker (1990), Table E.3, as quoted in the project's reference data (a circle and a/b = 0.1)
+    (1.0, 0.25, 4.12, 3.67), (1.0, 0.5, 5.20, 3.98), (0.1, 0.25, 3.31, 2.52), (0.1, 0.5, 4.85, 2.53)])
+def test_kalker_against_published_values(a_over_b, nu, c11, c22):
+    assert kalker_coefficients(a_over_b, nu) == pytest.approx((c11, c22), rel=1e-12)
 
 
 def test_kalker_between_nodes_is_bracketed_and_continuous_at_circle():
@@ -96,6 +104,46 @@ def test_hertz_ellipse_satisfies_both_curvature_equations():
     assert b_curv == pytest.approx(max(curv_x, curv_y), rel=1e-9)
     # the larger curvature (rail crown, lateral) gives the shorter semi-axis
     assert c.b < c.a
+
+
+def test_a_concave_wheel_whose_curvatures_are_equal_touches_in_a_circle():
+    # a hollow (concave, negative transverse radius) wheel tread on a rail crown of smaller radius:
+    # with 1/R_t = 1/R_w - 1/R_r the lateral relative curvature (1/R_r + 1/R_t)/2 equals the rolling
+    # one 1/(2 R_w), so the contact is a circle of radius (3 N R_w / (4 E*))^(1/3) (Johnson, eq. 4.22)
+    n, rw, rr, e, nu = 9e4, 0.46, 0.3, 2.1e11, 0.3
+    rt = 1 / (1 / rw - 1 / rr)
+    assert rt < 0
+    c = hertz_contact(n, rw, rr, e, nu, wheel_transverse_radius=rt)
+    expected = (3 * n * rw / (4 * e / (2 * (1 - nu**2)))) ** (1 / 3)
+    assert (c.a, c.b) == pytest.approx((expected, expected), rel=1e-9)
+
+
+@pytest.mark.parametrize("rt", [-1.2, -0.5, 2.0])
+def test_a_wheel_of_finite_transverse_radius_satisfies_both_curvature_equations(rt):
+    # Johnson (1985) eqs. 4.39 with the lateral relative curvature B = (1/R_r + 1/R_t) / 2: a concave
+    # tread (R_t < 0) widens the ellipse laterally, a convex one (R_t > 0) narrows it
+    n, rw, rr, e, nu = 80e3, 0.46, 0.3, 2.1e11, 0.3
+    c = hertz_contact(n, rw, rr, e, nu, wheel_transverse_radius=rt)
+    flat = hertz_contact(n, rw, rr, e, nu)
+    e_star = e / (2 * (1 - nu**2))
+    big, small = max(c.a, c.b), min(c.a, c.b)
+    ecc2 = 1 - (small / big) ** 2
+    k, ee = ellipk(ecc2), ellipe(ecc2)
+    p0 = 3 * n / (2 * math.pi * c.a * c.b)
+    a_curv = p0 * small / (e_star * ecc2 * big**2) * (k - ee)
+    b_curv = p0 * small / (e_star * ecc2 * big**2) * ((big / small) ** 2 * ee - k)
+    curv_x, curv_y = 0.5 / rw, 0.5 * (1 / rr + 1 / rt)
+    assert a_curv == pytest.approx(min(curv_x, curv_y), rel=1e-9)
+    assert b_curv == pytest.approx(max(curv_x, curv_y), rel=1e-9)
+    assert (c.b > flat.b) == (rt < 0)
+
+
+def test_the_elliptic_integrals_of_the_hertz_ellipse():
+    from railstab.mechanics.contact.creep import complete_elliptic
+
+    for m in (0.0, 1e-9, 0.3, 0.7, 0.95, 0.999999):
+        k, e = complete_elliptic(m)
+        assert (k, e) == pytest.approx((ellipk(m), ellipe(m)), rel=1e-13)
 
 
 def test_hertz_close_to_greenwood_approximation():
