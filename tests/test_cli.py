@@ -109,3 +109,35 @@ def test_redundant_constraint_warning_reaches_stderr(cli):
                        "--set", 'connections.primary-1L.rigid=["x", "y"]')
     assert code == 0
     assert "railstab: warning: redundant constraints" in err and "primary-1R.y" in err
+
+
+def test_output_on_a_terminal_without_unicode():
+    # LANG=C and an ASCII encoding: the tables' symbols are written in ASCII words, never an error
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "LANG": "C", "LC_ALL": "C", "PYTHONIOENCODING": "ascii"}
+    out = subprocess.run([sys.executable, "-m", "railstab", "modes", "--shapes", "2"], capture_output=True,
+                         env=env, timeout=120)
+    assert out.returncode == 0, out.stderr
+    text = out.stdout.decode("ascii")
+    assert "j=2 |gamma|" in text and "+-" in text and "verdict: UNSTABLE" in text
+
+
+def test_threads_option(cli):
+    code, out, _ = cli("critical-speed", "wheelset", "--threads", "2", "--format", "json")
+    assert code == 0 and json.loads(out)["status"] == "ok"
+    code, _, err = cli("critical-speed", "wheelset", "--threads", "0")
+    assert code == 2 and "--threads: expected 1 or more" in err
+
+
+def test_verify_auto_scales_with_the_search(cli):
+    code, out, _ = cli("critical-speed", "cooperrider", "--format", "json")
+    doc = json.loads(out)
+    search = doc["evaluations"] - doc["verification_speeds"]
+    assert code == 0 and doc["verification_speeds"] == max(8, min(200, round(2.5 * search)))
+    code, out, _ = cli("critical-speed", "cooperrider", "--verify", "0", "--format", "json")
+    assert json.loads(out)["verification_speeds"] == 0
+    code, _, err = cli("critical-speed", "cooperrider", "--verify", "many")
+    assert code == 2 and "expected a number of speeds or 'auto'" in err

@@ -1,6 +1,7 @@
 """Design studies: grids, samples, determinism, bad points, resume after SIGKILL, Dask, sensitivity."""
 
 import csv
+import json
 import os
 import signal
 import socket
@@ -362,3 +363,32 @@ def test_pool_workers_exit_when_the_study_is_killed(tmp_path):
     while time.time() < deadline and any(_alive(c) for c in children):
         time.sleep(0.1)
     assert not any(_alive(c) for c in children)
+
+
+def test_a_study_of_the_least_damping_against_the_modes_at_each_point(tmp_path):
+    # the evaluator of the least damping ratio at a speed (deflated null-space family, stacked) against
+    # railstab.modes (the projector, one model at a time) at every point
+    from railstab import modes
+    from railstab.study import LeastDamping
+
+    axis = parse_vary("conicity=0.05:0.3:6")
+    st = run_study("cooperrider", [axis.name], grid_points([axis]), evaluator=LeastDamping("150 km/h"),
+                   output=tmp_path / "d.csv")
+    assert st.quantity == "damping_ratio"
+    for rec in st.records:
+        ref = modes(load_model("cooperrider", overrides=[("conicity", rec["conicity"])]), speed=150 / 3.6).least_damped
+        assert rec["damping_ratio"] == pytest.approx(ref.damping_ratio, rel=1e-8)
+        assert rec["frequency_hz"] == pytest.approx(ref.frequency_hz, rel=1e-8)
+        assert rec["label"] == ref.label
+    header = (tmp_path / "d.csv").read_text().splitlines()[0]
+    assert header == "conicity,damping_ratio,frequency_hz,label,status,point"
+
+
+def test_cli_study_of_the_damping(cli):
+    code, out, _ = cli("study", "cooperrider", "--quantity", "damping", "--speed", "150 km/h", "--vary",
+                       "conicity=0.1:0.3:3", "--format", "json")
+    doc = json.loads(out)
+    assert code == 0 and doc["quantity"] == "damping_ratio" and len(doc["points"]) == 3
+    assert doc["points"][-1]["damping_ratio"] < 0 < doc["points"][0]["damping_ratio"]
+    code, _, err = cli("study", "cooperrider", "--speed", "150 km/h", "--vary", "conicity=0.1:0.3:3")
+    assert code == 2 and "--speed is for --quantity damping" in err

@@ -25,6 +25,69 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(_fail(f"{message}"))
 
 
+#: ASCII for the symbols of the tables, on a terminal that cannot show them (LANG=C, PYTHONIOENCODING=ascii).
+_ASCII = str.maketrans({"±": "+-", "γ": "gamma", "θ": "theta", "λ": "lambda", "ψ": "psi", "φ": "phi", "µ": "u",
+                        "—": "-", "–": "-", "…": "...", "×": "x", "²": "^2", "·": "*", "≤": "<=", "≥": ">=",
+                        "°": "deg", "′": "'"})
+
+
+class _Transliterated:
+    """A text stream that writes what its encoding cannot show in ASCII words, the rest replaced."""
+
+    def __init__(self, stream, encoding: str):
+        self._stream, self._encoding = stream, encoding
+
+    def write(self, text: str) -> int:
+        safe = text.translate(_ASCII).encode(self._encoding, "replace").decode(self._encoding)
+        return self._stream.write(safe)
+
+    def __getattr__(self, name):            # flush, isatty, fileno, ... of the stream itself
+        return getattr(self._stream, name)
+
+
+def _plain_streams() -> dict:
+    """Replace sys.stdout and sys.stderr by transliterating ones where their encoding cannot show the
+    tables' symbols; the replaced ones, to restore."""
+    old = {}
+    for name in ("stdout", "stderr"):
+        stream = getattr(sys, name)
+        encoding = getattr(stream, "encoding", None) or "ascii"
+        try:
+            "±γ—".encode(encoding)
+        except (UnicodeEncodeError, LookupError):
+            old[name] = stream
+            setattr(sys, name, _Transliterated(stream, encoding if _known(encoding) else "ascii"))
+    return old
+
+
+def _known(encoding: str) -> bool:
+    import codecs
+
+    try:
+        codecs.lookup(encoding)
+        return True
+    except LookupError:
+        return False
+
+
+def _threads(n: int | None):
+    """Limit BLAS/LAPACK to ``n`` threads for the command: by the environment when NumPy is not loaded
+    yet (nothing to pay), else with threadpoolctl."""
+    import contextlib
+
+    if n is None:
+        return contextlib.nullcontext()
+    if n < 1:
+        raise RequestError(f"--threads: expected 1 or more, got {n}")
+    if "numpy" not in sys.modules:
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS"):
+            os.environ[var] = str(n)
+        return contextlib.nullcontext()
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=n, user_api="blas")
+
+
 def _fail(message: str) -> int:
     print(f"railstab: error: {message}", file=sys.stderr)
     return EXIT_USAGE
@@ -40,6 +103,9 @@ def _common(p: argparse.ArgumentParser, formats=("table", "json")) -> None:
                    help="override a parameter or key path, e.g. --set conicity=0.2 "
                         "--set 'connections.axlebox-*.stiffness.x=2e8' (repeatable)")
     p.add_argument("--format", choices=formats, default="table", help="output format (default table)")
+    p.add_argument("--threads", type=int, default=None, metavar="N",
+                   help="BLAS/LAPACK threads (default 1 for one model: on a small or busy machine more threads "
+                        "make it slower, see docs/performance.md; studies: BLAS's own default, pool workers 1)")
 
 
 def _verify_arg(text: str):
@@ -137,6 +203,10 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--seed", type=int, default=0, help="seed of the design (default 0)")
     st.add_argument("--indices", action="store_true", help="first-order and total Sobol' indices "
                     "(samples x (parameters + 2) evaluations; --samples a power of 2)")
+    st.add_argument("--quantity", choices=("critical-speed", "damping"), default="critical-speed",
+                    help="what each point computes: the critical speed in --range (default), or the least "
+                         "damping ratio of the oscillatory modes at --speed")
+    st.add_argument("--speed", help="speed of --quantity damping, m/s or with units (default the model's)")
     st.add_argument("--range", dest="speed_range", default=DEFAULT_RANGE, metavar="VMIN:VMAX",
                     help=f"speed range of the critical-speed search (default {DEFAULT_RANGE})")
     st.add_argument("--tol", type=float, default=1e-6, help="relative tolerance (default 1e-6)")
@@ -343,9 +413,23 @@ def _cmd_study(args) -> int:
         raise RequestError("--chunk must be at least 1")
     overrides = [parse_override(s) for s in args.overrides]
     source = args.model or DEFAULT_MODEL
+    evaluator = None
+    if args.quantity == "damping":
+        from .model import load_model
+        from .study import LeastDamping
+
+        speed = _speed(args.speed)
+        if speed is None:
+            base = load_model(source, variant=args.variant, overrides=overrides)
+            if base.speed is None:
+                raise RequestError("--quantity damping needs --speed (the model gives none)")
+            speed = base.speed
+        evaluator = LeastDamping(speed)
+    elif args.speed is not None:
+        raise RequestError("--speed is for --quantity damping; the critical speed is searched in --range")
     bar = ProgressBar("study")
     common = dict(variant=args.variant, overrides=overrides, tol=args.tol, verify=args.verify, output=args.output,
-                  resume=args.resume,
+                  resume=args.resume, evaluator=evaluator,
                   workers=args.workers, scheduler=args.scheduler, chunk=args.chunk, progress=bar)
     try:
         if args.vary:
@@ -497,12 +581,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"railstab: {tag}: {message}", file=sys.stderr)
 
     warnings.showwarning = show
+    restore = _plain_streams()
     try:
         if args.command is None:
             return _cmd_none(parser)
-        return {"modes": _cmd_modes, "check": _cmd_check, "models": _cmd_models,
-                "critical-speed": _cmd_critical, "sweep": _cmd_sweep, "compare": _cmd_compare,
-                "limit": _cmd_limit, "study": _cmd_study, "sensitivity": _cmd_sensitivity}[args.command](args)
+        threads = getattr(args, "threads", None)
+        with _threads(threads if threads is not None or args.command == "study" else 1):
+            return {"modes": _cmd_modes, "check": _cmd_check, "models": _cmd_models,
+                    "critical-speed": _cmd_critical, "sweep": _cmd_sweep, "compare": _cmd_compare,
+                    "limit": _cmd_limit, "study": _cmd_study, "sensitivity": _cmd_sensitivity}[args.command](args)
     except RailstabError as exc:
         return _fail(str(exc))
     except BrokenPipeError:  # e.g. piped into head
@@ -516,6 +603,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"railstab: internal error: {type(exc).__name__}: {exc} "
               "(set RAILSTAB_DEBUG=1 for a traceback; please report it)", file=sys.stderr)
         return EXIT_INTERNAL
+    finally:
+        for name, stream in restore.items():
+            setattr(sys, name, stream)
 
 
 if __name__ == "__main__":  # pragma: no cover

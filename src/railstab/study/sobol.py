@@ -10,12 +10,13 @@ from .design import Distribution, saltelli_points
 __all__ = ["sobol_analysis", "sobol_from_outputs"]
 
 
-def sobol_analysis(source, dists: list[Distribution], n: int, vmin: float, vmax: float, *, seed=0, **kw):
-    """First-order and total Sobol' indices of the critical speed (scipy.stats.sobol_indices on
+def sobol_analysis(source, dists: list[Distribution], n: int, vmin: float | None = None, vmax: float | None = None,
+                   *, seed=0, **kw):
+    """First-order and total Sobol' indices of a study's main quantity (scipy.stats.sobol_indices on
     precomputed outputs, Saltelli 2010 / Jansen estimators; n(d + 2) evaluations, n a power of 2).
 
     The n(d + 2) points (:func:`saltelli_points`) are one study: written chunk by chunk to
-    ``output`` and resumable with ``resume=True`` like any other.
+    ``output`` and resumable with ``resume=True`` like any other.  Of the critical speed,
     'stable-in-range' counts as VMAX and 'unstable-at-low-end' as VMIN (censored critical speed).
 
     Returns
@@ -33,11 +34,12 @@ def sobol_analysis(source, dists: list[Distribution], n: int, vmin: float, vmax:
     from .runner import run_study
 
     study = run_study(source, names, saltelli_points(dists, n, seed), vmin, vmax, distributions=dists, **kw)
-    bad = [s for s in study.statuses if s.startswith("error")]
+    bad = [s for s in study.statuses if s != "ok" and s not in ("stable-in-range", "unstable-at-low-end")]
     if bad:
-        raise RequestError(f"{len(bad)} sampled points failed (e.g. {bad[0]}); Sobol' indices need a critical "
-                           "speed at every point: narrow the distributions")
-    first, total = sobol_from_outputs(study.censored_speeds(), n, d)
+        raise RequestError(f"{len(bad)} sampled points failed (e.g. {bad[0]}); Sobol' indices need a value "
+                           "at every point: narrow the distributions")
+    values = study.censored_speeds() if study.quantity == "critical_speed" else study.values
+    first, total = sobol_from_outputs(values, n, d)
     study.indices = {"first_order": dict(zip(names, map(float, first))), "total": dict(zip(names, map(float, total)))}
     return study.indices, study
 
