@@ -118,13 +118,7 @@ def _verify_arg(text: str):
         raise argparse.ArgumentTypeError(f"expected a number of speeds or 'auto', got {text!r}") from None
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="railstab", description="Stability of railway vehicles by Lagrange equations of the "
-                "first kind: eigenvalues, mode shapes, verdict.",
-                epilog="Run 'railstab COMMAND --help' for a command's options.")
-    p.add_argument("--version", action="version", version=f"railstab {__version__}")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-
+def _add_modes(sub) -> None:
     m = sub.add_parser("modes", help="eigenvalues, classification, mode shapes and the stability verdict",
                        description="Eigen-analysis at one speed (the paper's Tables 2 and 3).")
     _common(m, ("table", "json", "csv"))
@@ -136,6 +130,8 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--all", action="store_true", help="list zero and spurious eigenvalues one by one")
     m.add_argument("--plot", metavar="FILE", help="plot the eigenvalues in the complex plane (png, svg, pdf)")
 
+
+def _add_critical_speed(sub) -> None:
     cs = sub.add_parser("critical-speed", help="the lowest speed in a range at which the motion loses stability",
                         description="Critical speed: the lowest speed in --range at which a physical eigenvalue "
                                     "reaches Re p = 0 (scan, then Newton with the analytic dp/dV).")
@@ -153,6 +149,8 @@ def _parser() -> argparse.ArgumentParser:
                          "search's own eigen-analyses, 8 to 200; 0 to skip)")
     cs.add_argument("--plot", metavar="FILE", help="plot Re p against speed with the crossings (png, svg, pdf)")
 
+
+def _add_sweep(sub) -> None:
     sw = sub.add_parser("sweep", help="all physical eigenvalues over a speed grid, modes tracked",
                         description="Speed sweep: every physical mode tracked from speed to speed "
                                     "(eigenvalue distance and MAC).")
@@ -164,6 +162,8 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--plot", metavar="FILE", help="root locus, damping and frequency against speed "
                     "(png, svg, pdf)")
 
+
+def _add_compare(sub) -> None:
     cp = sub.add_parser("compare", help="variants side by side (Table 2), modes paired by MAC",
                         description="Eigenvalues of several variants side by side, physical modes paired "
                                     "with the first variant's by eigenvector similarity (MAC) and eigenvalue.")
@@ -175,6 +175,8 @@ def _parser() -> argparse.ArgumentParser:
     cp.add_argument("--shapes", metavar="J[,J...]", help="mode shapes of the reference's modes J and their "
                     "counterparts, side by side (Table 3)")
 
+
+def _add_limit(sub) -> None:
     lm = sub.add_parser("limit", help="elastic connections of growing stiffness against rigid ones",
                         description="The stiff limit: the chosen directions of the chosen connections made "
                                     "stiffer and stiffer against the same model with them rigid.")
@@ -189,6 +191,8 @@ def _parser() -> argparse.ArgumentParser:
     lm.add_argument("--mode", type=int, help="constrained mode j for the plot (default the least stable)")
     lm.add_argument("--plot", metavar="FILE", help="the paper's Fig. 2 and the eigenvalue paths (png, svg, pdf)")
 
+
+def _add_study(sub) -> None:
     st = sub.add_parser("study", help="critical speeds over parameter grids or samples (resumable, parallel)",
                         description="Design study: the critical speed at every point of a parameter grid "
                                     "(--vary) or sample (--sample), written to --output as chunks finish.")
@@ -223,6 +227,8 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--plot", metavar="FILE", help="V_c against a parameter, a contour map over two, or "
                     "histogram and CDF (png, svg, pdf)")
 
+
+def _add_sensitivity(sub) -> None:
     se = sub.add_parser("sensitivity", help="derivatives of the critical speed with respect to every parameter",
                         description="Sensitivity of the critical speed by implicit differentiation of "
                                     "Re p(V, theta) = 0, as elasticities, ranked.")
@@ -231,6 +237,8 @@ def _parser() -> argparse.ArgumentParser:
     se.add_argument("--parameters", help="comma-separated parameter names (default: every numeric one)")
     se.add_argument("--plot", metavar="FILE", help="tornado chart of the elasticities (png, svg, pdf)")
 
+
+def _add_check(sub) -> None:
     c = sub.add_parser("check", help="validate a model and summarise it (coordinates, constraints, rank)",
                        description="Validate a model file (and every variant in it) and summarise it.")
     _common(c, ("table", "json", "csv"))
@@ -238,9 +246,31 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--method", choices=("projector", "nullspace"), default="projector",
                    help="formulation to build for the check (default projector)")
 
+
+def _add_models(sub) -> None:
     ms = sub.add_parser("models", help="list the bundled models", description="List the bundled models.")
     ms.add_argument("--format", choices=("table", "json"), default="table")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="railstab", description="Stability of railway vehicles by Lagrange equations of the "
+                "first kind: eigenvalues, mode shapes, verdict.",
+                epilog="Run 'railstab COMMAND --help' for a command's options.")
+    p.add_argument("--version", action="version", version=f"railstab {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    _add_modes(sub)
+    _add_critical_speed(sub)
+    _add_sweep(sub)
+    _add_compare(sub)
+    _add_limit(sub)
+    _add_study(sub)
+    _add_sensitivity(sub)
+    _add_check(sub)
+    _add_models(sub)
     return p
+
+
+
 
 
 def _load(args):

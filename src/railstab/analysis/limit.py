@@ -55,7 +55,7 @@ class StiffLimit:
     upper_rate: float | None = None
 
     def to_dict(self) -> dict:
-        """The JSON document of CONTRACT.md (``railstab limit --format json``)."""
+        """The JSON document of ``railstab limit --format json`` (docs/output.md)."""
         def cx(p):
             return None if p is None else [float(p.real), float(p.imag)]
         return {

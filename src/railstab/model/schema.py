@@ -219,7 +219,13 @@ def _creep(creep, res, source, where) -> tuple[float, float, str]:
         except ValueError as exc:
             raise ModelError(str(exc), source, key) from None
         return g * a * b * c11, g * a * b * c22, f"Kalker's table, a/b={a / b:.4g}: C11={c11:.4g}, C22={c22:.4g}"
-    # hertz
+    return _hertz_creep(creep, res, source, key)
+
+
+def _hertz_creep(creep, res, source, key) -> tuple[float, float, str]:
+    """f11, f22 of ``creep = { hertz = {...}, [c11, c22] }``: Hertz's ellipse, then Kalker's table
+    (or the coefficients given)."""
+    keys = set(creep)
     h = creep["hertz"]
     hk = f"{key}.hertz"
     if not isinstance(h, dict):
