@@ -38,7 +38,7 @@ def __dir__():
     return sorted(list(globals()) + list(_WHERE))
 
 
-__version__ = "0.1.0"
+from .version import __version__  # noqa: E402,F401
 
 __all__ = [
     "CriticalSpeed",

@@ -11,7 +11,7 @@ import os
 import sys
 import warnings
 
-from . import __version__
+from .version import __version__
 from .errors import ModelError, RailstabError, RailstabWarning, RequestError
 
 DEFAULT_MODEL = "paper-18-100"
