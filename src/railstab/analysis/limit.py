@@ -143,6 +143,13 @@ def stiff_limit(model: str | Model, connections: str = "*", directions=("x", "y"
     stiffness : array_like
         Stiffnesses of the elastic system, N/m (N m/rad for yaw).
     speed : float or str, optional
+        Speed of the analysis, m/s or with a unit (default: the model's operating speed).
+    method : {"projector", "nullspace"}
+        Formulation of the constrained equations (see :func:`railstab.linear.formulation.formulate`).
+    variant : str, optional
+        A variant of the model file's ``[variants]`` (when ``model`` is a file or bundled name).
+    overrides : iterable of (str, value)
+        Key-path or parameter assignments applied after the variant (``"suspension.kx=1 MN/m"``).
 
     Returns
     -------

@@ -107,6 +107,10 @@ def sensitivity(model: Model | str, vmin, vmax, parameters=None, variant=None, o
         Range of the critical-speed search.
     parameters : list of str, optional
         Named parameters (default: every numeric one).
+    variant : str, optional
+        A variant of the model file's ``[variants]`` (when ``model`` is a file or bundled name).
+    overrides : iterable of (str, value)
+        Key-path or parameter assignments applied after the variant (``"suspension.kx=1 MN/m"``).
     """
     if not isinstance(model, Model):
         model = load_model(model, variant=variant, overrides=overrides)

@@ -101,6 +101,11 @@ def compare(model: str | Model, variants, speed=None, method: str = "projector",
     variants : list of str
         Variant names (``"none"`` for the file as written); the first is the reference.
     speed : float or str, optional
+        Speed of the analysis, m/s or with a unit (default: the model's operating speed).
+    method : {"projector", "nullspace"}
+        Formulation of the constrained equations.
+    overrides : iterable of (str, value)
+        Key-path or parameter assignments applied after each variant.
     """
     if not variants:
         raise RequestError("give at least one variant to compare")

@@ -18,6 +18,8 @@ class ProgressBar:
         Default ``sys.stderr``.
     enabled : bool, optional
         Default: whether ``stream`` is a terminal.
+    width : int
+        Characters of the bar.
     """
 
     def __init__(self, label: str, stream=None, enabled: bool | None = None, width: int = 30):

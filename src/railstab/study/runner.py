@@ -172,17 +172,28 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float | None =
         SI values.
     vmin, vmax : float
         Speed range of the critical-speed search, m/s (the default evaluator).
+    variant : str, optional
+        A variant of the model file's ``[variants]`` (when workers load ``source``).
+    overrides : iterable of (str, value)
+        Key-path or parameter assignments applied after the variant (``"suspension.kx=1 MN/m"``).
+    tol : float
+        Relative tolerance of the critical speed (the default evaluator).
     output : path, optional
         CSV file: the parameters, then the evaluator's columns (critical_speed, frequency_hz,
         label, status), then point; or ``.parquet``.
     resume : bool
         Keep the points already in ``output`` and compute only the others.
+    chunk : int
+        Points per chunk: the unit of work sent to a worker and appended to ``output``.
     workers : int, optional
         Local processes (default: 1 for small studies, else the number of cores).
     scheduler : str, optional
         Address of a Dask distributed scheduler (``tcp://host:port``).
     progress : callable, optional
         ``progress(done, total)``.
+    axes, distributions : list, optional
+        The grid axes and sampled distributions that made ``points`` (kept in the result for its
+        plots and summary; their units check the names).
     fast : bool
         Compute points together on the parametric fast path where the names allow it
         (:mod:`railstab.study.evaluate`); False rebuilds the model at every point.  Both give the
