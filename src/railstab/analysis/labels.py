@@ -20,8 +20,8 @@ import numpy as np
 from ..mechanics.kinematics import GROUND
 from ..model import Model
 
-__all__ = ["coordinate_scales", "wheelset_yaw_scale", "label_groups", "mode_label", "mode_labels", "dominant_coordinates", "SHARE",
-           "MAX_GROUPS"]
+__all__ = ["coordinate_scales", "wheelset_yaw_scale", "label_groups", "mode_label", "mode_labels",
+           "dominant_coordinates", "dominant_coordinate_lists", "SHARE", "MAX_GROUPS"]
 
 SHARE = 0.4
 MAX_GROUPS = 3
@@ -70,34 +70,41 @@ def dominant_coordinates(model: Model, shape: np.ndarray, scales: np.ndarray | N
     """Coordinates whose scaled amplitude is at least ``share`` of the largest, largest first."""
     if scales is None:
         scales = coordinate_scales(model)
-    amp = np.abs(shape) * scales
-    top = amp.max() if amp.size else 0.0
-    if top == 0.0:
-        return []
+    return dominant_coordinate_lists(model, np.asarray(shape)[None], scales, share)[0]
+
+
+def dominant_coordinate_lists(model: Model, shapes: np.ndarray, scales: np.ndarray,
+                              share: float = SHARE) -> list[list[str]]:
+    """:func:`dominant_coordinates` of every row of ``shapes`` (P, n) at once."""
+    amp = np.abs(shapes) * scales
+    if not amp.shape[1]:
+        return [[] for _ in range(amp.shape[0])]
+    top = amp.max(axis=1)
+    order = np.argsort(-amp, axis=1, kind="stable").tolist()
+    keep = (amp >= share * top[:, None]).tolist()
     coords = model.coordinates
-    order = np.argsort(-amp, kind="stable")
-    return [coords[i] for i in order if amp[i] >= share * top]
+    return [[] if t == 0.0 else [coords[i] for i in row if big[i]]
+            for t, row, big in zip(top.tolist(), order, keep)]
 
 
 def label_groups(model: Model) -> tuple[list[str], list[int], list[str], list[bool]]:
     """The body groups of mode labels: per coordinate its group index and dof, and per group
     its label and whether it is a wheelset group (computed once per model by callers that
     label many shapes)."""
-    names: list[str] = []
+    group: dict[str, int] = {}              # label -> its group, in order of appearance
     wheelset: list[bool] = []
     of: list[int] = []
     dofs: list[str] = []
     for b in model.bodies:
+        is_wheelset = b.is_wheelset
         for d in b.dofs:
-            lab = b.label_of(d)
-            if lab not in names:
-                names.append(lab)
-                wheelset.append(b.is_wheelset)
-            g = names.index(lab)
-            wheelset[g] = b.is_wheelset
+            g = group.setdefault(b.label_of(d), len(group))
+            if g == len(wheelset):
+                wheelset.append(is_wheelset)
+            wheelset[g] = is_wheelset
             of.append(g)
             dofs.append(d)
-    return dofs, of, names, wheelset
+    return dofs, of, list(group), wheelset
 
 
 def mode_label(model: Model, shape: np.ndarray, scales: np.ndarray | None = None, groups=None) -> str:
@@ -120,11 +127,11 @@ def mode_labels(model: Model, shapes: np.ndarray, scales: np.ndarray, groups=Non
     is worded once."""
     dofs, of, names, wheelset = groups if groups is not None else label_groups(model)
     amp = np.abs(np.atleast_2d(shapes)) * scales
-    npts = amp.shape[0]
-    if not amp.shape[1]:
+    npts, n = amp.shape
+    if not n:
         return ["no motion"] * npts
-    cells = list(dict.fromkeys(zip(of, dofs)))          # (group, dof) in order of appearance
-    cell_of = np.array([cells.index(c) for c in zip(of, dofs)])
+    cells: dict = {}                                    # (group, dof) -> its position, in order of appearance
+    cell_of = np.array([cells.setdefault(c, len(cells)) for c in zip(of, dofs)])
     cell_amp = np.zeros((npts, len(cells)))
     np.maximum.at(cell_amp.T, cell_of, amp.T)           # largest amplitude per (group, dof)
     group_amp = np.zeros((npts, len(names)))
@@ -132,20 +139,21 @@ def mode_labels(model: Model, shapes: np.ndarray, scales: np.ndarray, groups=Non
     top = amp.max(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         level = np.floor(group_amp / np.where(top > 0, top, 1.0)[:, None] / TIE)
-    ranked = np.argsort(-level, axis=1, kind="stable")[:, :MAX_GROUPS]
-    big = cell_amp >= SHARE * top[:, None]
+    ranked = np.argsort(-level, axis=1, kind="stable")[:, :MAX_GROUPS].tolist()
+    big = (cell_amp >= SHARE * top[:, None]).tolist()
+    cell_list = list(cells)
     out: list[str] = []
     cache: dict = {}
-    for i in range(npts):
-        if top[i] == 0.0 or not math.isfinite(top[i]):
+    for i, t in enumerate(top.tolist()):
+        if t == 0.0 or not math.isfinite(t):
             out.append("no motion")
             continue
-        key = (ranked[i].tobytes(), big[i].tobytes())
+        key = (tuple(ranked[i]), tuple(big[i]))
         text = cache.get(key)
         if text is None:
             parts = []
-            for g in ranked[i].tolist():
-                sel = [cells[k][1] for k in range(len(cells)) if cells[k][0] == g and big[i, k]]
+            for g in ranked[i]:
+                sel = [d for k, (h, d) in enumerate(cell_list) if h == g and big[i][k]]
                 if not sel:
                     continue
                 words = _WORDS_WHEELSET if wheelset[g] else _WORDS_BODY

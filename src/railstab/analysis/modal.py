@@ -18,13 +18,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import RailstabWarning, RequestError
-from ..linear.eigen import normalise_shape
+from ..linear.eigen import normalise_shapes
 from ..linear.formulation import Formulation, formulate
 from ..linear.stability import MAX_EIGENVALUE, VERDICTS, classify, verdicts
 from ..mechanics.assembly import assemble
 from ..model import Model, load_model
 from ..units import parse_speed
-from .labels import coordinate_scales, dominant_coordinates, mode_labels
+from .labels import coordinate_scales, dominant_coordinate_lists, mode_labels
 
 __all__ = ["Mode", "ModalAnalysis", "modes", "analyse", "resolve_speed"]
 
@@ -285,18 +285,19 @@ def analyse(formulation: Formulation, model: Model, speed: float) -> ModalAnalys
         warnings.warn(note, RailstabWarning, stacklevel=3)
     scales = coordinate_scales(model)
     order = _order(w, kinds)
-    shapes = {i: normalise_shape(gamma[:, i]) for i in order}
+    shapes = dict(zip(order, normalise_shapes(gamma.T[order])))
     physical = [i for i in order if kinds[i] == "physical"]
-    labels = dict(zip(physical, mode_labels(model, np.array([shapes[i] for i in physical]).reshape(
-        len(physical), -1), scales))) if physical else {}
+    if physical:
+        both = np.array([shapes[i] for i in physical]).reshape(len(physical), -1)
+        labels = dict(zip(physical, mode_labels(model, both, scales)))
+        dominant = dict(zip(physical, dominant_coordinate_lists(model, both, scales)))
     out = []
     for j, i in enumerate(order, start=1):
         p = complex(w[i])
         shape = shapes[i]
         kind = kinds[i]
         if kind == "physical":
-            label = labels[i]
-            dom = dominant_coordinates(model, shape, scales)
+            label, dom = labels[i], dominant[i]
         elif kind == "zero":
             label, dom = "constant process (p = 0)", []
         else:

@@ -35,6 +35,8 @@ __all__ = ["Sweep", "sweep", "track"]
 
 #: Speeds decomposed per NumPy call (a progress-bar step).
 CHUNK = 128
+#: Products of mode shapes formed at a time by :func:`track` (complex numbers).
+MAC_BLOCK = 1 << 16
 
 
 def track(eigenvalues: np.ndarray, shapes: np.ndarray) -> np.ndarray:
@@ -61,16 +63,19 @@ def track(eigenvalues: np.ndarray, shapes: np.ndarray) -> np.ndarray:
     if k == 1 or m == 0:
         return order
     cols = np.swapaxes(shapes, 1, 2)                                      # (k, m, n)
-    mac = macs(cols[:-1, :, None, :], cols[1:, None, :, :])              # (k-1, m, m)
+    # the MACs of neighbouring speeds (k-1, m, m), a block of speeds at a time: the products of all
+    # of them at once, (k-1, m, m, n), would not fit in the caches (the same sums either way)
+    step = max(1, MAC_BLOCK // max(1, m * m * cols.shape[2]))
+    mac = np.concatenate([macs(cols[s:min(s + step, k - 1), :, None, :],
+                               cols[s + 1:min(s + step, k - 1) + 1, None, :, :]) for s in range(0, k - 1, step)])
     p, q = eigenvalues[:-1, :, None], eigenvalues[1:, None, :]
     scale = np.maximum(np.abs(p), np.abs(q))
     dist = np.abs(p - q) / np.where(scale > 0, scale, 1.0)
     cost = dist + (1.0 - mac)
+    prev = order[0]
     for s in range(k - 1):
-        prev = order[s]
-        c = cost[s][prev]          # rows: modes by number
-        _, cols = linear_sum_assignment(c)
-        order[s + 1] = cols
+        _, prev = linear_sum_assignment(cost[s, prev])          # rows: modes by number
+        order[s + 1] = prev
     return order
 
 
@@ -276,6 +281,10 @@ def sweep(model: Model | str, speeds, method: str = "nullspace", variant: str | 
     speeds : array_like
         m/s, increasing.
     method : {"nullspace", "projector"}
+    variant : str, optional
+        Applied when ``model`` is a file or name.
+    overrides : iterable of (str, value)
+        Applied when ``model`` is a file or name.
     progress : callable, optional
         Called as ``progress(done, total)`` after each chunk of speeds.
 
@@ -299,10 +308,11 @@ def sweep(model: Model | str, speeds, method: str = "nullspace", variant: str | 
     for start in range(0, v.size, CHUNK):
         sl = slice(start, min(start + CHUNK, v.size))
         w, vec = np.linalg.eig(form.state_matrices(v[sl]))
-        inside, ambiguous[sl] = cluster_mask(w, cluster, exact=True)
-        order = np.argsort(inside, axis=-1, kind="stable")[:, :n_phys]      # the physical ones, in LAPACK order
-        w = np.take_along_axis(w, order, axis=-1)
-        vec = np.take_along_axis(vec, order[:, None, :], axis=-1)
+        if cluster:
+            inside, ambiguous[sl] = cluster_mask(w, cluster, exact=True)
+            order = np.argsort(inside, axis=-1, kind="stable")[:, :n_phys]      # the physical ones, in LAPACK order
+            w = np.take_along_axis(w, order, axis=-1)
+            vec = np.take_along_axis(vec, order[:, None, :], axis=-1)
         shapes[sl] = family.shapes(vec, w, v[sl], np.zeros(sl.stop - sl.start, dtype=int))
         # a nearly repeated real eigenvalue comes out of LAPACK as two reals or as a pair with a
         # round-off imaginary part, at random: call such imaginary parts zero so tracks keep their modes

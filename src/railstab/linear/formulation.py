@@ -36,10 +36,12 @@ Redundant constraints (rank L below its row count) are detected with a relative 
 from __future__ import annotations
 
 import warnings
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
+from scipy.linalg import lapack
 
 from ..errors import RailstabWarning, RequestError
 from .eigen import eigvals_stack
@@ -80,7 +82,7 @@ def check_speeds(speeds) -> np.ndarray:
         For a speed outside that range.
     """
     v = np.asarray(speeds, dtype=float).reshape(-1)
-    if not np.all((v >= MIN_SPEED) & (v <= MAX_SPEED)):
+    if not ((v >= MIN_SPEED) & (v <= MAX_SPEED)).all():
         bad = v[~((v >= MIN_SPEED) & (v <= MAX_SPEED))][0]
         raise RequestError(f"the speed must be between {MIN_SPEED:g} and {MAX_SPEED:g} m/s, got {bad!r}")
     return v
@@ -110,18 +112,21 @@ class ShapeMap:
         """Shapes (K, n, m) of eigenvectors (K, S, m) of systems ``systems`` (K,) at ``speeds`` (K,)."""
         z = vectors[:, self.start:self.stop, :]
         if self.velocity is not None:
-            z = self.velocity[systems] @ z
+            z = self.velocity.take(systems, axis=0) @ z
             if self.free is not None:
                 r0, r1 = self.feedback
-                rows = r0[systems] + r1[systems] * (1.0 / np.asarray(speeds, dtype=float))[:, None, None]
+                rows = r0.take(systems, axis=0) + r1.take(systems, axis=0) * (
+                    1.0 / np.asarray(speeds, dtype=float))[:, None, None]
                 with np.errstate(divide="ignore", invalid="ignore"):
                     x0 = (rows @ vectors) / np.asarray(eigenvalues)[:, None, :]
-                z = z + self.free[systems] @ np.nan_to_num(x0)
+                if not np.isfinite(x0).all():      # p = 0 (np.nan_to_num is slow: only where needed)
+                    x0 = np.nan_to_num(x0)
+                z = z + self.free.take(systems, axis=0) @ x0
         if self.basis is None:
             return z
         if self.basis.ndim == 2:
             return self.basis @ z
-        return self.basis[systems] @ z
+        return self.basis.take(systems, axis=0) @ z
 
 
 class InverseSpeedFamily:
@@ -152,7 +157,8 @@ class InverseSpeedFamily:
         self.shape_map = shapes
         # A1 acts on the leading block of states only (the velocities, the creep damping): the
         # rows and columns beyond it are zero, which products with dA/dV need not visit
-        nz = np.flatnonzero(np.any(self.inverse_speed != 0, axis=(0, 1)) | np.any(self.inverse_speed != 0, axis=(0, 2)))
+        nonzero = (self.inverse_speed != 0).any(axis=0)
+        nz = np.flatnonzero(nonzero.any(axis=0) | nonzero.any(axis=1))
         self._lead = int(nz.max()) + 1 if nz.size else 0
 
     @property
@@ -173,23 +179,27 @@ class InverseSpeedFamily:
     def state_matrices(self, speeds, systems=None) -> np.ndarray:
         """A of system ``systems[i]`` at ``speeds[i]`` (m/s), shape (K, S, S) (default: system 0)."""
         idx, v = self._rows(systems, speeds)
-        return self.constant[idx] + self.inverse_speed[idx] * (1.0 / v)[:, None, None]
+        out = self.inverse_speed.take(idx, axis=0)     # take and in-place arithmetic: fewer copies than A0 + A1 / V
+        out *= (1.0 / v)[:, None, None]
+        out += self.constant.take(idx, axis=0)
+        return out
 
     def derivatives(self, speeds, systems=None) -> np.ndarray:
         """dA/dV = -A1 / V^2 of system ``systems[i]`` at ``speeds[i]``, shape (K, S, S)."""
         idx, v = self._rows(systems, speeds)
         return self.inverse_speed[idx] * (-1.0 / (v * v))[:, None, None]
 
-    def derivative_products(self, left_rows, right_rows, speeds, systems=None) -> np.ndarray:
-        """w^H (dA/dV) v for eigenvectors given as rows (K, m, S), per row (K, m): the numerator of
-        dp/dV, with the products restricted to the block where A1 is not zero."""
+    def derivative_products(self, left_conj, right_rows, speeds, systems=None) -> np.ndarray:
+        """w^H (dA/dV) v for eigenvectors given as rows (K, m, S), the left ones conjugated (w^H), per
+        row (K, m): the numerator of dp/dV, with the products restricted to the block where A1 is not zero."""
         idx, v = self._rows(systems, speeds)
         b = self._lead
         if b == 0:
             return np.zeros(right_rows.shape[:2], dtype=complex)
-        a1 = self.inverse_speed[idx, :b, :b] * (-1.0 / (v * v))[:, None, None]
+        a1 = self.inverse_speed[idx, :b, :b]
+        a1 *= (-1.0 / (v * v))[:, None, None]
         x = right_rows[..., :b] @ a1.transpose(0, 2, 1)
-        return (left_rows[..., :b].conj() * x).sum(axis=-1)
+        return (left_conj[..., :b] * x).sum(axis=-1)
 
     def shapes(self, vectors, eigenvalues, speeds, systems=None) -> np.ndarray:
         """Mode shapes in q (K, n, m), up to scale, of eigenvectors (K, S, m)."""
@@ -241,11 +251,16 @@ def independent_constraints(constraints: np.ndarray, names: list[str], tol: floa
     big = np.abs(constraints).max(axis=1)
     nonzero = big > 0
     safe = np.where(nonzero, big, 1.0)
-    norm = safe * np.linalg.norm(constraints / safe[:, None], axis=1)   # no overflow for huge coefficients
+    scaled = constraints / safe[:, None]
+    norm = safe * np.sqrt((scaled * scaled).sum(axis=1))     # np.linalg.norm; no overflow for huge coefficients
     unit = constraints / np.where(nonzero, norm, 1.0)[:, None]
     if m <= n and nonzero.all():
-        r = sla.qr(unit.T, mode="r")[0]
-        if np.all(np.abs(np.diagonal(r)) > tol):
+        # scipy.linalg.qr(unit.T, mode="r") called as it calls LAPACK (workspace query, then dgeqrf),
+        # without its Python overhead
+        a = np.asarray_chkfinite(unit.T)
+        lwork = int(lapack.dgeqrf(a, lwork=-1)[2][0].real)
+        r = lapack.dgeqrf(a, lwork=lwork)[0]
+        if (np.abs(np.diagonal(r)) > tol).all():
             return unit, list(names), []
     basis: list[np.ndarray] = []
     keep = []
@@ -332,13 +347,13 @@ def _norms(x):
     """Frobenius norms of a stack of matrices: the scale of the rank decisions (within sqrt(k) of the
     largest singular value, and a product and a sum instead of an SVD); scaled where squares
     would overflow."""
-    big = np.max(np.abs(x), axis=(-2, -1), initial=0.0)
-    if np.all(big < 1e150):
-        return np.sqrt(np.sum(x * x, axis=(-2, -1)))
+    big = np.abs(x).max(axis=(-2, -1), initial=0.0)
+    if (big < 1e150).all():
+        return np.sqrt((x * x).sum(axis=(-2, -1)))
     safe = np.where(big > 0, big, 1.0)
     with np.errstate(invalid="ignore"):
         y = x / safe[..., None, None]
-        return np.sqrt(np.sum(y * y, axis=(-2, -1))) * safe
+        return np.sqrt((y * y).sum(axis=(-2, -1))) * safe
 
 
 @dataclass
@@ -401,8 +416,8 @@ def zero_structure(mass, damping, creep, stiffness, tol: float = ZERO_RANK_TOL, 
     mass, damping, creep, stiffness = (np.asarray(x, dtype=float) for x in (mass, damping, creep, stiffness))
     p, k = mass.shape[0], mass.shape[-1]
     ok = np.ones(p, dtype=bool) if valid is None else np.asarray(valid, dtype=bool).copy()
-    eye = np.eye(k)
-    safe = np.where(ok[:, None, None], mass, eye)
+    every = bool(ok.all())              # then the invalid systems need no stand-ins (the common case)
+    safe = mass if every else np.where(ok[:, None, None], mass, np.eye(k))
     try:
         lower = np.linalg.cholesky(safe)
     except np.linalg.LinAlgError:
@@ -411,7 +426,8 @@ def zero_structure(mass, damping, creep, stiffness, tol: float = ZERO_RANK_TOL, 
                 np.linalg.cholesky(mass[i])
             except np.linalg.LinAlgError:
                 ok[i] = False
-        safe = np.where(ok[:, None, None], mass, eye)
+        every = False
+        safe = np.where(ok[:, None, None], mass, np.eye(k))
         lower = np.linalg.cholesky(safe)
     zero = np.zeros(p, dtype=int)
     out = ZeroStructure(zero.copy(), zero.copy(), zero.copy(), np.zeros(p, dtype=bool), ok, lower,
@@ -419,55 +435,56 @@ def zero_structure(mass, damping, creep, stiffness, tol: float = ZERO_RANK_TOL, 
     if k == 0:
         return out
     sub = ok[:, None, None]
-    kt, bt, ft = _scaled_many([np.where(sub, x, 0.0) for x in (stiffness, damping, creep)], lower)
+    kt, bt, ft = _scaled_many([x if every else np.where(sub, x, 0.0) for x in (stiffness, damping, creep)], lower)
     u, sv, vh = np.linalg.svd(kt)
     smax = sv[:, 0]
     thresh = (tol * smax)[:, None]
     null = np.where(smax[:, None] > 0, sv <= thresh, True)
-    out.doubtful |= np.any((sv > thresh) & (sv <= ZERO_DOUBT * thresh), axis=1)
+    out.doubtful |= ((sv > thresh) & (sv <= ZERO_DOUBT * thresh)).any(axis=1)
     out.null[:] = null.sum(axis=1)
-    for d in np.unique(out.null[ok]):
-        sel = np.flatnonzero(ok & (out.null == d))
+    for d in sorted(set(out.null[ok].tolist())):
         if d == 0:
             continue
-        u0 = np.swapaxes(vh[sel, k - d:, :], 1, 2).copy()    # right null vectors of K~ (scaled)
+        sel = np.flatnonzero(ok & (out.null == d))
+        at = slice(None) if sel.size == p else sel     # every system: views, no copies
+        u0 = np.swapaxes(vh[at, k - d:, :], 1, 2).copy()    # right null vectors of K~ (scaled)
         f = np.zeros(sel.size, dtype=int)
         if free_motions:
             # free motions: the common null space of K~, B~ and F1~, each relative to its own scale
-            blocks = [kt[sel] / np.where(smax[sel] > 0, smax[sel], 1.0)[:, None, None]]
-            for x in (bt[sel], ft[sel]):
+            blocks = [kt[at] / np.where(smax[at] > 0, smax[at], 1.0)[:, None, None]]
+            for x in (bt[at], ft[at]):
                 s = _norms(x)
                 blocks.append(x / np.where(s > 0, s, 1.0)[:, None, None])
             _, ss, vs = np.linalg.svd(np.concatenate(blocks, axis=1))
             free = ss <= tol
-            out.doubtful[sel] |= np.any((ss > tol) & (ss <= ZERO_DOUBT * tol), axis=1)
+            out.doubtful[at] |= ((ss > tol) & (ss <= ZERO_DOUBT * tol)).any(axis=1)
             f = np.minimum(free.sum(axis=1), d)
-            for fv in np.unique(f[f > 0]):
+            for fv in sorted(set(f[f > 0].tolist())):
                 g = np.flatnonzero(f == fv)
                 z = np.swapaxes(vs[g, k - fv:, :], 1, 2)                  # the free motions (G, k, f)
                 rest = u0[g] - z @ (np.swapaxes(z, 1, 2) @ u0[g])       # the rest of ker K~, orthogonal to them
                 ur = np.linalg.svd(rest)[0][:, :, :d - fv]
                 u0[g] = np.concatenate([z, ur], axis=2)
-        w0 = u[sel, :, k - d:]                                # left null vectors
+        w0 = u[at, :, k - d:]                                 # left null vectors
         # T = W0^H D~(V) U0 at every speed of ``speeds`` at once
-        dts = np.concatenate([bt[sel] + ft[sel] / v for v in speeds])
+        b_sel, f_sel = bt[at], ft[at]
+        dts = np.concatenate([b_sel + f_sel / v for v in speeds])
         reps = len(speeds)
-        tm = np.swapaxes(np.tile(w0, (reps, 1, 1)), 1, 2) @ dts @ np.tile(u0, (reps, 1, 1))
+        tm = np.swapaxes(np.concatenate([w0] * reps), 1, 2) @ dts @ np.concatenate([u0] * reps)
         scale = _norms(dts)
         st = np.linalg.svd(tm, compute_uv=False)
         big = st > (tol * scale)[:, None]
         ranks = np.where(scale > 0, big.sum(axis=1), 0).reshape(reps, sel.size)
-        rank_t = ranks.max(axis=0)
-        near = np.any(big & (st <= (ZERO_DOUBT * tol * scale)[:, None]), axis=1).reshape(reps, sel.size)
-        out.doubtful[sel] |= near.any(axis=0)
-        out.chains[sel] = d - rank_t
-        over = f > out.chains[sel]
-        out.doubtful[sel] |= over
-        f = np.minimum(f, out.chains[sel])
-        out.free[sel] = f
-        for t, i in enumerate(sel):
+        near = (big & (st <= (ZERO_DOUBT * tol * scale)[:, None])).any(axis=1).reshape(reps, sel.size)
+        chains = d - ranks.max(axis=0)
+        out.chains[at] = chains
+        out.doubtful[at] |= near.any(axis=0) | (f > chains)
+        f = np.minimum(f, chains)
+        out.free[at] = f
+        first = np.eye(d)
+        for t, (i, ft_) in enumerate(zip(sel.tolist(), f.tolist())):
             out.nullvecs[i] = u0[t]
-            out.freevecs[i] = np.eye(d)[:, :f[t]]            # the first f columns of U0
+            out.freevecs[i] = first[:, :ft_]                  # the first f columns of U0
     return out
 
 
@@ -497,7 +514,10 @@ class DeflatedGroup:
 def _orthonormal_complement(x, k):
     """Orthonormal bases (G, k, k - c) of the complements of the orthonormal columns x (G, k, c)."""
     g, c = x.shape[0], x.shape[2]
-    q, _ = np.linalg.qr(np.concatenate([x, np.broadcast_to(np.eye(k), (g, k, k))], axis=2))
+    both = np.empty((g, k, c + k))
+    both[:, :, :c] = x
+    both[:, :, c:] = np.eye(k)
+    q, _ = np.linalg.qr(both)
     return q[:, :, c:k]
 
 
@@ -538,13 +558,13 @@ def deflate_stack(mass, damping, creep, stiffness, basis=None, valid=None, struc
     mass, damping, creep, stiffness = (np.asarray(x, dtype=float) for x in (mass, damping, creep, stiffness))
     zs = structure if structure is not None else zero_structure(mass, damping, creep, stiffness, valid=valid)
     k = mass.shape[-1]
-    keys = np.stack([zs.null, zs.free, zs.chains], axis=1)
     groups = []
     ok = zs.valid
     if not ok.any():
         return groups
-    found, counts = np.unique(keys[ok], axis=0, return_counts=True)
-    for (d, f, chains) in found[np.argsort(-counts, kind="stable")].tolist():
+    # the distinct (d, f, chains), most frequent first, then in lexicographic order
+    count = Counter(zip(zs.null[ok].tolist(), zs.free[ok].tolist(), zs.chains[ok].tolist()))
+    for d, f, chains in sorted(count, key=lambda key: (-count[key], key)):
         sel = np.flatnonzero(ok & (zs.null == d) & (zs.free == f) & (zs.chains == chains))
         groups.append(_deflate_group(sel, mass[sel], damping[sel], creep[sel], stiffness[sel], zs, d, f,
                                      chains, basis, k))
@@ -558,14 +578,14 @@ def _deflate_group(sel, mass, damping, creep, stiffness, zs, d, f, chains, basis
     lower_t = np.swapaxes(zs.lower[sel], 1, 2)
     rows = None
     if d:
-        u0 = np.stack([zs.nullvecs[i] for i in sel])
+        u0 = np.array([zs.nullvecs[i] for i in sel])
         ker, _ = np.linalg.qr(np.linalg.solve(lower_t, u0))       # ker K in the unscaled coordinates
         w1 = _orthonormal_complement(ker, k)
         gm = gm @ w1
         rows = np.swapaxes(w1, 1, 2)
     velocity = free = feedback = None
     if f:
-        c = np.stack([zs.freevecs[i] for i in sel])
+        c = np.array([zs.freevecs[i] for i in sel])
         z0, _ = np.linalg.qr(np.linalg.solve(lower_t, u0 @ c))   # free motions, unscaled, orthonormal
         z1 = _orthonormal_complement(z0, k)
         z1t, z0t = np.swapaxes(z1, 1, 2), np.swapaxes(z0, 1, 2)

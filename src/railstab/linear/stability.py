@@ -95,11 +95,14 @@ def verdicts(eigenvalues, physical=None) -> np.ndarray:
         The eigenvalues that decide (default: all).
     """
     p = np.asarray(eigenvalues, dtype=complex)
-    keep = np.ones(p.shape, dtype=bool) if physical is None else np.asarray(physical, dtype=bool)
     band = NEUTRAL_TOL * np.abs(p)
-    unstable = np.any(keep & (p.real > band), axis=-1)
-    neutral = np.any(keep & (p.real >= -band), axis=-1)
-    return np.where(unstable, 2, np.where(neutral, 1, 0))
+    re = p.real
+    unstable, neutral = re > band, re >= -band
+    if physical is not None:
+        keep = np.asarray(physical, dtype=bool)
+        unstable, neutral = unstable & keep, neutral & keep
+    # an unstable eigenvalue is neutral too (the band is not negative): 2, 1 or 0 as a sum
+    return np.asarray(unstable.any(axis=-1).astype(int) + neutral.any(axis=-1))
 
 
 def verdict(eigenvalues) -> str:
@@ -137,26 +140,25 @@ def cluster_mask(eigenvalues, cluster: int, exact: bool = False) -> tuple[np.nda
     if cluster <= 0 or m == 0:
         return np.zeros(p.shape, dtype=bool), np.zeros(lead, dtype=bool)
     flat = p.reshape(-1, m)
-    rows = np.arange(flat.shape[0])[:, None]
-    order = np.argsort(np.abs(flat), axis=-1, kind="stable")
+    mod = np.abs(flat)
+    order = np.argsort(mod, axis=-1, kind="stable")
     k = min(cluster, m)
-    inside = np.zeros(flat.shape, dtype=bool)
-    inside[rows, order[:, :k]] = True
+    inside = order.argsort(axis=-1) < k          # the first k in the order (their ranks)
     # a pair is split when its members with Im > 0 and Im < 0 inside are not as many
     imag = flat.imag
-    split = np.sum(inside & (imag > 0), axis=-1) != np.sum(inside & (imag < 0), axis=-1)
-    for r in np.flatnonzero(split if not exact else []):
-        # leave out every member taken whose conjugate was not taken (LAPACK's pairs are exact conjugates)
+    split = (inside & (imag > 0)).sum(axis=-1) != (inside & (imag < 0)).sum(axis=-1)
+    for r in (np.flatnonzero(split) if not exact and split.any() else ()):
+        # leave out every member taken whose conjugate was not taken (LAPACK's pairs are exact conjugates;
+        # leaving one out never changes another's verdict: its conjugate was not taken)
         row = flat[r]
-        for j in np.flatnonzero(inside[r] & (imag[r] != 0)):
-            if not np.any(inside[r] & (row == np.conj(row[j]))):
-                inside[r, j] = False
-    ambiguous = split.copy()
+        members = np.flatnonzero(inside[r] & (imag[r] != 0))
+        partnered = ((row == np.conj(row[members])[:, None]) & inside[r]).any(axis=1)
+        inside[r, members[~partnered]] = False
+    ambiguous = split
     if k < m:
-        mod = np.abs(flat)
         big = np.where(inside, mod, 0.0).max(axis=-1)
         small = np.where(inside, np.inf, mod).min(axis=-1)
-        ambiguous |= big > CLUSTER_GAP * small
+        ambiguous = split | (big > CLUSTER_GAP * small)
     return inside.reshape(p.shape), ambiguous.reshape(lead)
 
 

@@ -113,18 +113,19 @@ class TermTable:
 
     def __init__(self, terms: list[Term], n: int):
         self.terms, self.n = [t for t in terms if t.index.size], n
-        term, where, block = [], [], []
-        nn = n * n
-        for k, t in enumerate(self.terms):      # small blocks: plain lists are cheaper than arrays per term
-            idx = t.index.tolist()
-            base = MATRICES.index(t.matrix) * nn
-            flat = [base + i * n + j for i in idx for j in idx]
-            where += flat
-            term += [k] * len(flat)
-            block += t.block.ravel().tolist()
-        self.term = np.array(term, dtype=int)
-        self.where = np.array(where, dtype=int)
-        self.block = np.array(block, dtype=float)
+        # entry e of term k is (i, j) = (index[a], index[b]) with a, b = divmod(e, size): the block's
+        # entries in row-major order, at base + i n + j (base: the term's matrix)
+        sizes = np.array([t.index.size for t in self.terms], dtype=int)
+        counts = sizes * sizes
+        self.term = np.repeat(np.arange(sizes.size), counts)
+        local = np.arange(self.term.size) - (np.cumsum(counts) - counts)[self.term]
+        size = sizes[self.term]
+        start = (np.cumsum(sizes) - sizes)[self.term]
+        index = np.concatenate([t.index for t in self.terms]) if self.terms else np.zeros(0, dtype=int)
+        base = np.array([MATRICES.index(t.matrix) for t in self.terms], dtype=int) * (n * n)
+        self.where = base[self.term] + index[start + local // size] * n + index[start + local % size]
+        self.block = np.concatenate([t.block.ravel() for t in self.terms]).astype(float, copy=False) \
+            if self.terms else np.zeros(0)
 
     def coefficients(self, values: Mapping[str, Mapping], points: int) -> np.ndarray:
         """The coefficient of every term at every point, (points, terms)."""
@@ -196,7 +197,11 @@ class CompiledSystem:
     def constraint_matrix(self) -> tuple[np.ndarray, list[str]]:
         """L (m, n) and the names of its rows."""
         n = self.n
-        mat = np.array([r.dense(n) for r in self.rows]) if self.rows else np.zeros((0, n))
+        mat = np.zeros((len(self.rows), n))
+        if self.rows:      # every row's values added at its coordinates in order, as ConstraintRow.dense
+            at = np.repeat(np.arange(len(self.rows)), [r.index.size for r in self.rows])
+            np.add.at(mat, (at, np.concatenate([r.index for r in self.rows])),
+                      np.concatenate([r.values for r in self.rows]))
         return mat, [r.name for r in self.rows]
 
     def matrices(self, source: str = "") -> SystemMatrices:
@@ -226,10 +231,10 @@ _LABELS = {"mass": "M", "stiffness": "C", "damping": "B", "creep_damping": "F", 
 def check_finite(mats: Mapping[str, np.ndarray], lmat: np.ndarray, source: str = "") -> None:
     """Refuse matrices that overflowed (a value of the model out of any physical range)."""
     for m, x in mats.items():
-        if not np.all(np.isfinite(x)):
+        if not np.isfinite(x).all():
             raise ModelError(f"the matrix {_LABELS[m]} overflows: a value of the model is out of any physical "
                              "range", source or None)
-    if not np.all(np.isfinite(lmat)):
+    if not np.isfinite(lmat).all():
         raise ModelError("the matrix L overflows: a value of the model is out of any physical range", source or None)
 
 

@@ -35,7 +35,7 @@ import numpy as np
 from .kinematics import DIRECTIONS, GROUND, INERTIA_FIELDS, point_displacement, point_jacobian, point_jacobian_at
 
 __all__ = ["Term", "ConstraintRow", "Element", "BodyInertia", "SpringDamper", "RigidJoint", "LinearConstraint",
-           "MATRICES", "body_coordinates"]
+           "MATRICES", "body_coordinates", "field_value"]
 
 #: The matrices terms add to: M, B, C, F1 (F = F1 / V) and K.
 MATRICES = ("mass", "damping", "stiffness", "creep_damping", "creep_stiffness")
@@ -90,7 +90,8 @@ class ConstraintRow(NamedTuple):
         return out
 
 
-def _get(name):
+def field_value(name: str):
+    """The coefficient that is the field ``name`` itself (a :class:`Term`'s ``coefficient``)."""
     return lambda v: v[name]
 
 
@@ -149,7 +150,7 @@ class BodyInertia(Element):
         out = []
         for name, local in by_field.items():
             idx = self.index[local]
-            out.append(Term("mass", self.key, (name,), _get(name), idx, np.eye(len(local))))
+            out.append(Term("mass", self.key, (name,), field_value(name), idx, np.eye(len(local))))
         return out
 
     def kinetic_energy(self, qd: np.ndarray) -> float:
@@ -169,7 +170,7 @@ class _Connection(Element):
             # D: the linearized relative displacement (x, y, yaw) of the first point minus the second
             parts = [point_jacobian(b.dofs, p) if b is not None else np.zeros((3, 0))
                      for b, p in zip(ends, connection.at)]
-            geometry = (ends, idx[0].size, np.concatenate(idx), np.hstack([parts[0], -parts[1]]))
+            geometry = (ends, idx[0].size, np.concatenate(idx), np.concatenate([parts[0], -parts[1]], axis=1))
         self.geometry = geometry
         self.ends, self.split, self.index, self.jacobian = geometry
 
@@ -205,10 +206,11 @@ class SpringDamper(_Connection):
             for table, matrix in ((c.stiffness, "stiffness"), (c.damping, "damping")):
                 if direction in table:
                     if block is None:
-                        nz = np.flatnonzero(row)
-                        block = np.outer(row[nz], row[nz])
+                        nz = row.nonzero()[0]
+                        on = row[nz]
+                        block = on[:, None] * on[None, :]           # np.outer(on, on)
                     name = f"{matrix}.{direction}"
-                    out.append(Term(matrix, self.key, (name,), _get(name), self.index[nz], block))
+                    out.append(Term(matrix, self.key, (name,), field_value(name), self.index[nz], block))
         return out
 
     def forces(self, q, qd, speed):

@@ -28,7 +28,7 @@ from ..analysis.critical import CriticalSpeedSolver, SearchSettings, check_range
 from ..analysis.critical.solver import check_verify, label_results
 from ..analysis.labels import coordinate_scales, mode_labels
 from ..errors import RailstabError, RequestError
-from ..linear.eigen import eig_stack, normalise_shape
+from ..linear.eigen import eig_stack, normalise_shapes
 from ..linear.formulation import deflate_stack, null_basis, reduce_stack, split_constraints, zero_structure
 from ..linear.stability import cluster_mask, is_hopf
 from ..mechanics.assembly import assemble
@@ -305,7 +305,7 @@ class LeastDamping(Evaluator):
         if sel.size:
             vec = vr[sel, :, j[sel]][:, :, None]
             shapes = family.shapes(vec, w[sel, j[sel]][:, None], v[sel], sel)[:, :, 0]
-            shapes = np.array([normalise_shape(s) for s in shapes])
+            shapes = normalise_shapes(shapes)
             sc = np.asarray(scales)
             labels = mode_labels(model, shapes, sc if sc.ndim == 1 else sc[sel])
             for t, i in enumerate(sel):

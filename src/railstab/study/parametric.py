@@ -253,11 +253,14 @@ class ParametricSystem:
             hit = rebuilds[members[0]]
             table = self.table if hit is None else hit.table
             part = table.matrices(self._values(points[rows], hit), rows.size)
+            if rows.size == npts:           # every point, in order: the sums themselves
+                mats = part
+                break
             for m, x in part.items():
                 mats[m][rows] = x
         with np.errstate(invalid="ignore"):
-            finite = np.all(np.isfinite(np.stack([mats[m] for m in mats], axis=1)), axis=(1, 2, 3))
-        ok &= finite
+            for x in mats.values():
+                ok &= np.isfinite(x).all(axis=(1, 2))
         lmat = self.constraints
         if self.moving:
             lmat = np.broadcast_to(self.constraints, (npts,) + self.constraints.shape).copy()

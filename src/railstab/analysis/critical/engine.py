@@ -194,28 +194,27 @@ class _Stack:
     __slots__ = ("speed", "ev", "d", "vec", "valid", "g")
 
     def __init__(self, rows: list):
+        self.speed = np.array([r.speed for r in rows])
+        self.g = np.array([r.g for r in rows])
         if len(rows) == 1:
             r = rows[0]
-            self.speed, self.g = np.array([r.speed]), np.array([r.g])
             self.ev, self.d, self.vec = r.ev[None], r.d[None], r.vec[None]
             self.valid = np.ones(self.ev.shape, dtype=bool)
             return
-        self.speed = np.array([r.speed for r in rows])
-        self.g = np.array([r.g for r in rows])
+        k, s = len(rows), rows[0].vec.shape[1]
         sizes = [r.ev.size for r in rows]
         m = max(sizes)
+        # one concatenation per array (np.stack would cost a Python call per row)
+        ev, d = np.concatenate([r.ev for r in rows]), np.concatenate([r.d for r in rows])
+        vec = np.concatenate([r.vec for r in rows])
         if min(sizes) == m:
-            self.ev = np.stack([r.ev for r in rows])
-            self.d = np.stack([r.d for r in rows])
-            self.vec = np.stack([r.vec for r in rows])
-            self.valid = np.ones(self.ev.shape, dtype=bool)
+            self.ev, self.d, self.vec = ev.reshape(k, m), d.reshape(k, m), vec.reshape(k, m, s)
+            self.valid = np.ones((k, m), dtype=bool)
             return
-        k, s = len(rows), rows[0].vec.shape[1]
+        self.valid = np.arange(m) < np.array(sizes)[:, None]       # each row's entries first, in order
         self.ev, self.d = np.zeros((k, m), complex), np.zeros((k, m), complex)
-        self.vec, self.valid = np.zeros((k, m, s), complex), np.zeros((k, m), dtype=bool)
-        for t, r in enumerate(rows):
-            j = r.ev.size
-            self.ev[t, :j], self.d[t, :j], self.vec[t, :j], self.valid[t, :j] = r.ev, r.d, r.vec, True
+        self.vec = np.zeros((k, m, s), complex)
+        self.ev[self.valid], self.d[self.valid], self.vec[self.valid] = ev, d, vec
 
 
 class _Engine:
@@ -230,18 +229,20 @@ class _Engine:
         self.family = family
         self.count = np.zeros(family.systems, dtype=int)
         self.doubt = np.zeros(family.systems, dtype=bool)
+        #: State matrices (with their eigenvectors) per chunk of at most :data:`CHUNK_BYTES`.
+        self.per_chunk = max(1, int(CHUNK_BYTES // (24 * family.states ** 2 + 1)))
 
     def _chunks(self, k: int):
-        """Slices of at most :data:`CHUNK_BYTES` of state matrices (with their eigenvectors)."""
-        s = self.family.states
-        per = max(1, int(CHUNK_BYTES // (24 * s * s + 1)))
+        """Slices of at most :attr:`per_chunk` state matrices."""
+        per = self.per_chunk
         return [slice(i, min(i + per, k)) for i in range(0, k, per)]
 
     def analyse(self, idx, speed) -> list[_Sample]:
         idx = np.asarray(idx, dtype=int)
         speed = np.asarray(speed, dtype=float)
-        for i in idx.tolist():
-            self.count[i] += 1
+        np.add.at(self.count, idx, 1)
+        if idx.size <= self.per_chunk:
+            return self._analyse(idx, speed)
         out: list[_Sample] = []
         for sl in self._chunks(idx.size):
             out += self._analyse(idx[sl], speed[sl])
@@ -249,32 +250,34 @@ class _Engine:
 
     def _analyse(self, idx, speed) -> list[_Sample]:
         fam = self.family
-        wr, wi, v = eig_real_stack(fam.state_matrices(speed, idx))
+        wr, wi, vectors = eig_real_stack(fam.state_matrices(speed, idx))
         valid = wi >= 0
         if fam.cluster:
             inside, ambiguous = cluster_mask(wr + 1j * wi, fam.cluster)
             valid &= ~inside
             self.doubt[idx[ambiguous]] = True
         k = idx.size
-        counts = valid.sum(axis=1)
-        if k == 1 or (counts == counts[0]).all():
-            m = int(counts[0])
-            cols = np.nonzero(valid)[1].reshape(k, m)
+        at_row, at_col = np.nonzero(valid)
+        counts = np.bincount(at_row, minlength=k) if k > 1 else np.array([at_col.size])
+        m = int(counts.max(initial=0))
+        padded = at_col.size < k * m
+        if not padded:                          # as many at every system (always for one)
+            cols = at_col.reshape(k, m)
+            im, re = wi[valid].reshape(k, m), wr[valid].reshape(k, m)
         else:                                   # the valid columns first, padded
-            m = int(counts.max())
             cols = np.argsort(~valid, axis=1, kind="stable")[:, :m]
-        rows = np.arange(k)[:, None]
-        im = wi[rows, cols]
-        ev = wr[rows, cols] + 1j * im
-        s = v.shape[-1]
-        both = eigenvector_rows(np.repeat(im, 2, axis=0), v.reshape(2 * k, s, s), np.repeat(cols, 2, axis=0))
-        vr_rows, vl_rows = both[0::2], both[1::2]
+            rows = np.arange(k)[:, None]
+            im, re = wi[rows, cols], wr[rows, cols]
+        ev = re + 1j * im
+        both = eigenvector_rows(im, vectors, cols)
+        vr_rows, vl_rows = both[:, 0], both[:, 1]
         d = eigenvalue_derivative_rows(fam, speed, idx, vr_rows, vl_rows)
         g = margins(ev)
-        if k > 1 and m:
+        if padded:
             g[np.arange(m) >= counts[:, None]] = -np.inf
-        g = g.max(axis=1, initial=-np.inf)
-        return [_Sample(float(speed[t]), ev[t, :counts[t]], d[t, :counts[t]], vr_rows[t, :counts[t]], float(g[t]))
+        g = g.max(axis=1, initial=-np.inf).tolist()
+        speeds, counts = speed.tolist(), counts.tolist()
+        return [_Sample(speeds[t], ev[t, :counts[t]], d[t, :counts[t]], vr_rows[t, :counts[t]], g[t])
                 for t in range(k)]
 
     def max_margin(self, idx, speed) -> np.ndarray:
@@ -282,28 +285,29 @@ class _Engine:
         idx = np.asarray(idx, dtype=int)
         speed = np.asarray(speed, dtype=float)
         np.add.at(self.count, idx, 1)
-        w = np.concatenate([eigvals_stack(self.family.state_matrices(speed[sl], idx[sl]))
-                            for sl in self._chunks(idx.size)]) if idx.size else np.zeros((0, self.family.states))
-        phys = np.ones(w.shape, dtype=bool)
+        if idx.size <= self.per_chunk:
+            w = eigvals_stack(self.family.state_matrices(speed, idx))
+        else:
+            w = np.concatenate([eigvals_stack(self.family.state_matrices(speed[sl], idx[sl]))
+                                for sl in self._chunks(idx.size)])
+        g = margins(w)
         if self.family.cluster:
             inside, ambiguous = cluster_mask(w, self.family.cluster)
-            phys = ~inside
+            g[inside] = -np.inf
             self.doubt[idx[ambiguous]] = True
-        return np.where(phys, margins(w), -np.inf).max(axis=1, initial=-np.inf)
+        return g.max(axis=1, initial=-np.inf)
 
 
 def eigenvalue_derivative_rows(family, speed, idx, vr_rows, vl_rows) -> np.ndarray:
     """dp/dV = w^H A'(V) v / (w^H v) of eigenvectors given as rows (K, m, S), from the family's
     products where it offers them (sums along contiguous rows: the same for a system alone or in
-    a stack)."""
+    a stack); inf or NaN where w^H v = 0 (the search runs with those floating-point warnings off)."""
+    wc = vl_rows.conj()
     if hasattr(family, "derivative_products"):
-        num = family.derivative_products(vl_rows, vr_rows, speed, idx)
+        num = family.derivative_products(wc, vr_rows, speed, idx)
     else:
-        x = vr_rows @ family.derivatives(speed, idx).transpose(0, 2, 1)
-        num = (vl_rows.conj() * x).sum(axis=-1)
-    den = (vl_rows.conj() * vr_rows).sum(axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return num / den
+        num = (wc * (vr_rows @ family.derivatives(speed, idx).transpose(0, 2, 1))).sum(axis=-1)
+    return num / (wc * vr_rows).sum(axis=-1)
 
 
 def _crossing(s: _Sample, k: int, speed: float, step: float, direction: str = "destabilising") -> Found:
@@ -313,28 +317,31 @@ def _crossing(s: _Sample, k: int, speed: float, step: float, direction: str = "d
 
 
 # ----------------------------------------------------------------------------- steps
-def _dip_splits(a: _Stack, b: _Stack, ia, ib, ok, splits, st: SearchSettings) -> np.ndarray:
-    """Speed at which to split each interval [a, b] (NaN: no dip), step 3.
+def _dip_splits(a: _Stack, b: _Stack, ib, ok, splits, st: SearchSettings) -> np.ndarray:
+    """Speed at which to split each interval [a, b] (NaN: no dip), step 3; mode t of a is paired
+    with ib[:, t] of b where ok (:func:`pair_modes`: every mode of a, in order).
 
     The cubic Hermite interpolant of a mode is at most max(r0, r1) + 4/27 (max(m0, 0) + max(-m1, 0))
     (m = slope times the interval; the basis functions t (1 - t)^2 and t^2 (1 - t) peak at 4/27): a
     mode whose bound stays below both thresholds has no dip, so only the others are interpolated."""
     nan = np.full(a.speed.size, np.nan)
-    if not ia.shape[1]:
+    if not ib.shape[1]:
         return nan
     rows = np.arange(a.speed.size)[:, None]
-    pa, pb = a.ev[rows, ia], b.ev[rows, ib]
+    pa, pb = a.ev, b.ev[rows, ib]
     ra, rb = pa.real, pb.real
-    da, db = a.d.real[rows, ia], b.d.real[rows, ib]
+    da, db = a.d.real, b.d[rows, ib].real
     va, vb = a.speed[:, None], b.speed[:, None]
     h = vb - va
     band = NEUTRAL_TOL * np.maximum(np.abs(pa), np.abs(pb))
-    smaller = np.minimum(-ra, -rb)
+    top_end = np.maximum(ra, rb)
+    smaller = -top_end          # min(-ra, -rb): where it matters both are negative, so the same number
     m0, m1 = da * h, db * h
-    bound = np.maximum(ra, rb) + (4.0 / 27.0) * (np.maximum(m0, 0.0) + np.maximum(-m1, 0.0))
+    bound = top_end + (4.0 / 27.0) * (np.maximum(m0, 0.0) + np.maximum(-m1, 0.0))
     bound += 1e-9 * (np.abs(ra) + np.abs(rb) + np.abs(m0) + np.abs(m1))      # round-off of the interpolant
-    maybe = ok & (ra < -band) & (rb < -band) & ((bound > band) | (bound > -st.dip_margin * smaller)) \
-        & (h > st.min_split * vb) & (splits < st.max_splits)[:, None]
+    # both ends below the band: max(ra, rb) < -band
+    maybe = ok & (top_end < -band) & ((bound > band) | (bound > -st.dip_margin * smaller))
+    maybe &= (h > st.min_split * vb) & (splits < st.max_splits)[:, None]
     if not maybe.any():
         return nan
     top, where, interior = hermite_interior_max(va, vb, ra, rb, da, db)
@@ -350,13 +357,16 @@ def _dip_splits(a: _Stack, b: _Stack, ia, ib, ok, splits, st: SearchSettings) ->
 
 def _locate(eng: _Engine, idx, a: list, b: list, st: SearchSettings, pairs=None) -> list:
     """The loss of stability inside each bracket [a, b] with g(a) <= 0 < g(b), step 4: a root of g
-    by Newton on the crossing eigenvalue's margin; a Found per bracket, or None without convergence."""
+    by Newton on the crossing eigenvalue's margin; a Found per bracket, or None without convergence.
+    ``pairs``: (ib, ok) of :func:`pair_modes` for the brackets, when known."""
     tol = st.tol
     sa, sb = _Stack(a), _Stack(b)
     q = len(a)
     rows = np.arange(q)
     lo, hi = sa.speed.copy(), sb.speed.copy()
-    mb = np.where(sb.valid, margins(sb.ev), -np.inf)
+    mb = margins(sb.ev)
+    if not sb.valid.all():
+        mb[~sb.valid] = -np.inf
     kb = np.argmax(mb, axis=1)
     ga, gb = sa.g, mb[rows, kb]
     # starting point: secant of g, improved by Newton from the unstable end, replaced by the root of
@@ -364,13 +374,12 @@ def _locate(eng: _Engine, idx, a: list, b: list, st: SearchSettings, pairs=None)
     v = lo + ga / (ga - gb) * (hi - lo)
     db = sb.d.real[rows, kb]
     good = (db > 0) & np.isfinite(db)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        v = np.where(good, np.maximum(v, hi - gb / np.where(good, db, 1.0)), v)
+    v = np.where(good, np.maximum(v, hi - gb / np.where(good, db, 1.0)), v)
     v = np.where((lo < v) & (v < hi), v, 0.5 * (lo + hi))
-    ia, ib, okp = pairs if pairs is not None else \
-        pair_modes(sa.ev, sa.d, sa.valid, sb.ev, sb.d, sb.valid, sb.speed - sa.speed)
+    ib, okp = pairs if pairs is not None else \
+        pair_modes(sa.ev, sa.d, sa.valid, sb.ev, sb.d, sb.valid, sb.speed - sa.speed)[1:]
     hit = okp & (ib == kb[:, None])
-    ja = ia[rows, np.argmax(hit, axis=1)]
+    ja = np.argmax(hit, axis=1)         # the partner at a of the most unstable mode at b (ia[:, t] = t)
     ma = margins(sa.ev[rows, ja])
     dja = sa.d.real[rows, ja]
     usable = hit.any(axis=1) & (ma <= 0) & np.isfinite(dja) & np.isfinite(db)
@@ -450,17 +459,24 @@ def _locate(eng: _Engine, idx, a: list, b: list, st: SearchSettings, pairs=None)
 def _probe_lower(eng: _Engine, idx, a: list, found: list, st: SearchSettings) -> list:
     """Where a mode rising at a would cross by its linear prediction below 0.95 V_c, look for an
     earlier sign change of g (up to four rounds); the located crossings, updated."""
+    ends = _Stack(a)
+    d = ends.d.real
+    # where each mode's linear prediction from a crosses (padded entries have d = 0: never)
+    lin = np.where(d > 0, ends.speed[:, None] - margins(ends.ev) / d, np.inf)
+    above = lin > ends.speed[:, None]
     for _ in range(4):
+        live = [t for t, c in enumerate(found) if c is not None]
+        if not live:
+            break
+        below = np.array([0.95 * found[t].speed for t in live])[:, None]
+        here = lin[live]
+        ahead = np.where(above[live] & (here < below), here, np.inf)
         cand = []
-        for t, (s, c) in enumerate(zip(a, found)):
-            if c is None:
-                continue
-            d = s.d.real
-            with np.errstate(divide="ignore", invalid="ignore"):
-                lin = np.where(d > 0, s.speed - margins(s.ev) / d, np.inf)
-            xs = np.sort(lin[(lin > s.speed) & (lin < 0.95 * c.speed)])[:3]
-            if xs.size:
-                cand.append((t, [min(x * (1 + 1e-3) + 1e-12, 0.5 * (x + c.speed)) for x in xs.tolist()]))
+        for t, xs in zip(live, np.sort(ahead, axis=1)[:, :3].tolist()):     # the three nearest, in order
+            xs = [x for x in xs if x < np.inf]
+            if xs:
+                c = found[t]
+                cand.append((t, [min(x * (1 + 1e-3) + 1e-12, 0.5 * (x + c.speed)) for x in xs]))
         lower: dict[int, float] = {}
         for r in range(3):
             ask = [(t, probes[r]) for t, probes in cand if t not in lower and r < len(probes)]
@@ -557,15 +573,16 @@ def _round(eng: _Engine, walks: list, scan: np.ndarray, st: SearchSettings, fail
     """One step of every walk: look at its current interval, split it, locate a crossing, or move on."""
     sa, sb = _Stack([w.samples[w.i] for w in walks]), _Stack([w.samples[w.i + 1] for w in walks])
     ia, ib, ok = pair_modes(sa.ev, sa.d, sa.valid, sb.ev, sb.d, sb.valid, sb.speed - sa.speed)
-    split = _dip_splits(sa, sb, ia, ib, ok, np.array([w.splits for w in walks]), st)
-    splitting = np.isfinite(split)
+    split = _dip_splits(sa, sb, ib, ok, np.array([w.splits for w in walks]), st)
+    splitting = np.isfinite(split).tolist()
     # the loss of stability: g changes sign (no tracking needed, so modes passing each other cannot hide it)
-    brackets = [t for t, w in enumerate(walks) if not splitting[t] and sa.g[t] <= 0 < sb.g[t]]
+    brackets = [t for t, (here, ga, gb) in enumerate(zip(splitting, sa.g.tolist(), sb.g.tolist()))
+                if not here and ga <= 0 < gb]
     if brackets:
         idx = np.array([walks[t].system for t in brackets])
         lows = [walks[t].samples[walks[t].i] for t in brackets]
         sel = np.array(brackets)
-        pairs = (ia[sel], ib[sel], ok[sel]) if len(walks) > 1 else (ia, ib, ok)
+        pairs = (ib[sel], ok[sel]) if len(walks) > 1 else (ib, ok)
         found = _locate(eng, idx, lows, [walks[t].samples[walks[t].i + 1] for t in brackets], st, pairs)
         found = _probe_lower(eng, idx, lows, found, st)
         for t, c in zip(brackets, found):
@@ -714,6 +731,12 @@ def search(family, vmin: float, vmax: float, settings: SearchSettings | None = N
     list of SystemSearch
         One per system of the family.
     """
+    # the search computes with inf and NaN on purpose (w^H v = 0, modes that never cross, padded entries)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return _search(family, vmin, vmax, settings)
+
+
+def _search(family, vmin: float, vmax: float, settings: SearchSettings | None) -> list[SystemSearch]:
     st = (settings or SearchSettings()).resolved()
     npts = family.systems
     eng = _Engine(family)
@@ -722,21 +745,24 @@ def search(family, vmin: float, vmax: float, settings: SearchSettings | None = N
         return results
     scan = scan_speeds(vmin, vmax, st.scan_ratio)
     low = eng.analyse(np.arange(npts), np.full(npts, vmin))
+    ends = _Stack(low)                  # the checks of every system at once (padded entries are 0)
+    tops = np.abs(ends.ev).max(axis=1, initial=0.0).tolist()
+    unstable = margins(ends.ev) > 0
     walks = []
-    for i, s in enumerate(low):
-        top = float(np.max(np.abs(s.ev), initial=0.0))
+    for i, (s, top, some) in enumerate(zip(low, tops, unstable.any(axis=1).tolist())):
         if not top <= MAX_EIGENVALUE:
             results[i].status = (f"error: eigenvalues up to {top:.3g} 1/s at {vmin:g} m/s: the range starts too "
                                  f"low, or masses, stiffnesses or dimensions of the model are out of any physical "
                                  f"range (a railway vehicle's are below {MAX_EIGENVALUE:g} 1/s)")
             continue
-        bad = np.flatnonzero(margins(s.ev) > 0)
-        bad = bad[np.argsort(-s.ev.real[bad], kind="stable")]
-        results[i].unstable_at_low_end = [(complex(s.ev[j]), s.vec[j]) for j in bad]
-        if bad.size and not st.all_crossings:
-            results[i].status = "unstable-at-low-end"
-            continue
-        walks.append(_Walk(i, s, first_only=not st.all_crossings and not bad.size))
+        if some:
+            bad = np.flatnonzero(unstable[i])
+            bad = bad[np.argsort(-s.ev.real[bad], kind="stable")]
+            results[i].unstable_at_low_end = [(complex(s.ev[j]), s.vec[j]) for j in bad]
+            if not st.all_crossings:
+                results[i].status = "unstable-at-low-end"
+                continue
+        walks.append(_Walk(i, s, first_only=not st.all_crossings and not some))
     active = list(walks)
     failed: set[int] = set()
     # the right end of the first interval (the scan is evaluated lazily, upwards)

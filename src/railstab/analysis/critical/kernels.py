@@ -74,25 +74,53 @@ def hermite_interior_max(v0, v1, r0, r1, d0, d1):
 def hermite_bracket_root(v0, v1, r0, r1, d0, d1, tol: float = 1e-15):
     """A root in [v0, v1] of the cubic Hermite interpolant of (r0, d0) and (r1, d1), r0 <= 0 < r1
     (element-wise): Newton's method on the cubic from the secant root, kept in the bracket by
-    bisection, until the bracket or the step is below ``tol`` (in t = (v - v0) / (v1 - v0))."""
-    c0, c1, c2, c3 = hermite_coefficients(v0, v1, r0, r1, d0, d1)
-    lo = np.zeros(np.shape(c2))
-    hi = lo + 1.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.clip(np.where(r1 != r0, r0 / (r0 - r1), 0.5), 0.0, 1.0)
-        active = np.ones(np.shape(t), dtype=bool)      # each entry stops on its own (the stack never matters)
-        for _ in range(60):
-            f = c0 + t * (c1 + t * (c2 + t * c3))
-            up = f > 0
-            hi, lo = np.where(active & up, t, hi), np.where(active & ~up, t, lo)
-            step = f / (c1 + t * (2.0 * c2 + 3.0 * t * c3))
-            new = t - step
-            bad = ~((new > lo) & (new < hi))
-            t = np.where(active, np.where(bad, 0.5 * (lo + hi), new), t)
-            active &= ~((np.abs(np.where(bad, hi - lo, step)) <= tol) | (hi - lo <= tol))
-            if not active.any():
-                break
-    return v0 + t * (v1 - v0)
+    bisection, until the bracket or the step is below ``tol`` (in t = (v - v0) / (v1 - v0)).
+
+    Each entry iterates on its own in plain floats (the same IEEE operations as NumPy's): the
+    number of iterations varies from entry to entry (up to about 55, when Newton lands on the root
+    exactly and bisection takes over), and a stack in NumPy would pay the most iterations of any
+    entry at a NumPy call per operation, one system alone a thousand times its share."""
+    args = (v0, v1, r0, r1, d0, d1)
+    shape = np.broadcast_shapes(*(np.shape(x) for x in args))
+    entries = zip(*(np.ravel(x if np.shape(x) == shape else np.broadcast_to(x, shape)).tolist() for x in args))
+    t = [_bracket_root(*entry, tol) for entry in entries]
+    return v0 + np.array(t).reshape(shape) * (v1 - v0)
+
+
+def _bracket_root(v0: float, v1: float, r0: float, r1: float, d0: float, d1: float, tol: float) -> float:
+    """:func:`hermite_bracket_root` of one entry, in t (:func:`hermite_coefficients` and the start
+    clip(secant, 0, 1) written out for floats)."""
+    h = v1 - v0
+    m0, m1 = d0 * h, d1 * h
+    c0, c1 = r0, m0
+    c2 = 3.0 * (r1 - r0) - 2.0 * m0 - m1
+    c3 = 2.0 * (r0 - r1) + m0 + m1
+    t = r0 / (r0 - r1) if r1 != r0 else 0.5
+    t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+    lo, hi = 0.0, 1.0
+    c2_twice = 2.0 * c2
+    for _ in range(60):
+        f = c0 + t * (c1 + t * (c2 + t * c3))
+        if f > 0:
+            hi = t
+        else:
+            lo = t
+        slope = c1 + t * (c2_twice + 3.0 * t * c3)
+        step = f / slope if slope else _divide_by_zero(f, slope)
+        new = t - step
+        good = lo < new < hi
+        width = hi - lo
+        t = new if good else 0.5 * (lo + hi)
+        if width <= tol or (good and abs(step) <= tol):
+            break
+    return t
+
+
+def _divide_by_zero(x: float, zero: float) -> float:
+    """x / zero (a signed zero) as IEEE arithmetic (and NumPy) gives it: a signed infinity, NaN for 0 / 0."""
+    if x != x or x == 0:
+        return math.nan
+    return math.copysign(math.inf, x) * math.copysign(1.0, zero)
 
 
 def pair_modes(ev_a, d_a, valid_a, ev_b, d_b, valid_b, dv):
@@ -132,16 +160,16 @@ def pair_modes(ev_a, d_a, valid_a, ev_b, d_b, valid_b, dv):
     if not full:
         cost[~(valid_a[:, :, None] & valid_b[:, None, :])] = np.inf
     ib = cost.argmin(axis=2)
-    ia = np.broadcast_to(np.arange(m), (k, m)).copy()
+    ia = np.arange(m)[None].repeat(k, axis=0)
     ok = valid_a.copy()
     # the cheapest columns form a one-to-one pairing (equal numbers of valid eigenvalues at both ends)
     if full and k == 1:
-        good = np.array([m == mb and len(set(ib[0].tolist())) == m])
+        slow = [] if m == mb and len(set(ib[0].tolist())) == m else [0]
     else:
         srt = np.sort(np.where(ok, ib, -1 - np.arange(m)), axis=1)
         good = (ok.sum(axis=1) == valid_b.sum(axis=1)) & (srt[:, 1:] != srt[:, :-1]).all(axis=1)
-    slow = np.flatnonzero(~good)
-    if slow.size > 8:        # many: the greedy steps for all of them at once
+        slow = np.flatnonzero(~good).tolist()
+    if len(slow) > 8:        # many: the greedy steps for all of them at once
         ib[slow], ok[slow] = _greedy_stack(cost[slow], m, mb)
     else:
         for s in slow:
@@ -149,51 +177,38 @@ def pair_modes(ev_a, d_a, valid_a, ev_b, d_b, valid_b, dv):
     return ia, ib, ok
 
 
-def _greedy_stack(cost, m, mb):
-    """Greedy pairs of a stack of cost matrices (R, m, mb): the global cheapest pair of each matrix
-    (the first in index order among equal ones), its row and column struck out, repeated."""
-    r = cost.shape[0]
-    cost = cost.copy()
-    ia, ib, ok = np.zeros((r, m), dtype=int), np.zeros((r, m), dtype=int), np.zeros((r, m), dtype=bool)
-    rows = np.arange(r)
-    flat = cost.reshape(r, m * mb)
-    for t in range(min(m, mb)):
-        f = flat.argmin(axis=1)
-        i, j = np.divmod(f, mb)
-        good = np.isfinite(flat[rows, f])
-        if not good.any():
-            break
-        ia[:, t], ib[:, t], ok[:, t] = i, j, good
-        cost[rows, i, :] = np.inf
-        cost[rows, :, j] = np.inf
-    return ia, ib, ok
-
-
 def _greedy(c, valid, best, m, mb):
     """Greedy pairs of one cost matrix, as the column of each row (and whether it has one): the
     mutually cheapest pairs (greedy takes them whatever the order), then the rest cheapest first
-    among the rows and columns left."""
-    col, ok = np.zeros(m, dtype=int), np.zeros(m, dtype=bool)
-    rows = np.arange(m)
-    mutual = valid & (c[rows, best] < np.inf) & (c.argmin(axis=0)[best] == rows)
-    col[mutual], ok[mutual] = best[mutual], True
-    t = int(mutual.sum())
-    need = min(int(valid.sum()), mb)
+    among the rows and columns left (plain lists: a few rows are left, and a handful of entries
+    are cheaper as Python floats than as NumPy calls)."""
+    cost = c.tolist()
+    back = c.argmin(axis=0).tolist()       # each column's cheapest row
+    col, ok = [0] * m, [False] * m
+    taken: set = set()
+    rem_i = []
+    valid = valid.tolist()
+    for i, (j, good) in enumerate(zip(best.tolist(), valid)):
+        if not good:
+            continue
+        if cost[i][j] < np.inf and back[j] == i:
+            col[i], ok[i] = j, True
+            taken.add(j)
+        else:
+            rem_i.append(i)
+    t = len(taken)
+    need = min(sum(valid), mb)
     if t < need:
-        rem_i = rows[valid & ~mutual]
-        free = np.ones(mb, dtype=bool)
-        free[best[mutual]] = False
-        rem_j = np.flatnonzero(free)
-        sub = c[rem_i][:, rem_j].tolist()
-        rem_i, rem_j = rem_i.tolist(), rem_j.tolist()
+        rem_j = [j for j in range(mb) if j not in taken]
         width = len(rem_j)
-        order = sorted(range(len(rem_i) * width), key=lambda f: sub[f // width][f % width])   # stable: ties in order
+        sub = [cost[i][j] for i in rem_i for j in rem_j]
+        order = sorted(range(len(sub)), key=sub.__getitem__)   # stable: ties in order
         used_i, used_j = set(), set()
         for f in order:
             i, j = divmod(f, width)
             if i in used_i or j in used_j:
                 continue
-            if not sub[i][j] < np.inf:
+            if not sub[f] < np.inf:
                 break
             col[rem_i[i]], ok[rem_i[i]] = rem_j[j], True
             used_i.add(i)

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from ...errors import RequestError
-from ...linear.eigen import normalise_shape
+from ...linear.eigen import normalise_shapes
 from ...linear.formulation import MAX_SPEED, MIN_SPEED, Formulation, formulate
 from ...mechanics.assembly import assemble
 from ...model import Model, load_model
@@ -92,7 +92,7 @@ def label_results(model: Model, family, results: list[SystemSearch], scales: np.
     owner = np.array(owner)
     shapes = family.shapes(np.stack(vecs)[:, :, None], np.array(evs, dtype=complex)[:, None], np.array(speeds),
                            owner)[:, :, 0]
-    shapes = np.array([normalise_shape(s) for s in shapes])
+    shapes = normalise_shapes(shapes)
     sc = np.asarray(scales)
     labels = mode_labels(model, shapes, sc if sc.ndim == 1 else sc[rows])
     for (t, kind, j), label, shape in zip(where, labels, shapes):
@@ -127,6 +127,10 @@ class CriticalSpeedSolver:
     model : Model or str
     method : {"nullspace", "projector"}
         ``nullspace`` searches the deflated null-space system (no eigenvalue to classify).
+    variant : str, optional
+        Applied when ``model`` is a file or name.
+    overrides : iterable of (str, value)
+        Applied when ``model`` is a file or name.
 
     Examples
     --------
@@ -175,6 +179,10 @@ def critical_speed(model: Model | str, vmin, vmax, tol: float = 1e-6,
     all_crossings : bool
         Locate every crossing in the range (a second mode, re-stabilisation),
         not only the first loss of stability.
+    variant : str, optional
+        Applied when ``model`` is a file or name.
+    overrides : iterable of (str, value)
+        Applied when ``model`` is a file or name.
     verify : int or "auto"
         Also check max Re p on this many speeds (geometric grid, eigenvalues only) below the
         result, and restart from any instability found there: a guard against windows of

@@ -26,7 +26,7 @@ from typing import Mapping
 
 import numpy as np
 
-from ..laws import Element, Term, _get, body_coordinates
+from ..laws import Element, Term, body_coordinates, field_value
 
 __all__ = ["LinearCreep", "WheelRailContact", "GravitationalStiffness"]
 
@@ -75,20 +75,20 @@ class WheelRailContact(Element):
             gy = np.zeros(m)
             if jy is not None:
                 gy[jy] = 1.0
-            f11_damping += np.outer(gx, gx)
-            f22_damping += np.outer(gy, gy)
+            f11_damping += gx[:, None] * gx[None, :]          # np.outer(gx, gx)
+            f22_damping += gy[:, None] * gy[None, :]
             if jy is not None:          # eps_x = ... - J lambda y / r: f11 lambda / r times this
                 lateral_creep[:, jy] += -sign * gx
             if jpsi is not None:        # eps_y = ... - psi: f22 times this
                 yaw_creep[:, jpsi] += -gy
         idx = self.index
-        out = [Term("creep_damping", self.key, ("f11",), _get("f11"), idx, f11_damping),
-               Term("creep_damping", self.key, ("f22",), _get("f22"), idx, f22_damping)]
+        out = [Term("creep_damping", self.key, ("f11",), field_value("f11"), idx, f11_damping),
+               Term("creep_damping", self.key, ("f22",), field_value("f22"), idx, f22_damping)]
         if jy is not None:
             out.append(Term("creep_stiffness", self.key, ("f11", "conicity"),
                             lambda v, _r=r: v["f11"] * v["conicity"] / _r, idx, lateral_creep))
         if jpsi is not None:
-            out.append(Term("creep_stiffness", self.key, ("f22",), _get("f22"), idx, yaw_creep))
+            out.append(Term("creep_stiffness", self.key, ("f22",), field_value("f22"), idx, yaw_creep))
         return out
 
     def forces(self, q, qd, speed):
@@ -129,7 +129,8 @@ class GravitationalStiffness(Element):
         for dof, name in (("y", "gravitational_lateral"), ("yaw", "gravitational_yaw")):
             k = self.local.get(dof)
             if k is not None:
-                out.append(Term("creep_stiffness", self.key, (name,), _get(name), self.index[[k]], np.ones((1, 1))))
+                out.append(Term("creep_stiffness", self.key, (name,), field_value(name), self.index[[k]],
+                                np.ones((1, 1))))
         return out
 
     def forces(self, q, qd, speed):
