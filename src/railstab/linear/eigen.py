@@ -15,11 +15,22 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.linalg import lapack
 
 __all__ = ["eig_lr", "pick_eigenvectors", "eig_stack", "eig_real_stack", "eigenvector_rows", "eigvals_stack",
-           "eigenvalue_derivatives", "eigenvalue_derivative_rows", "normalise_shape"]
+           "eigenvalue_derivatives", "eigenvalue_derivative_rows", "normalise_shape", "normalise_shapes"]
+
+
+@lru_cache(maxsize=64)
+def _workspace(size: int, vectors: bool) -> int:
+    """LAPACK's optimal workspace of ``dgeev`` for a matrix of this size (its own query, as NumPy
+    makes): with less, the back-substitution of the eigenvectors runs unblocked, up to 1.5x slower
+    from about 200 states on."""
+    lwork, info = lapack.dgeev_lwork(size, compute_vl=int(vectors), compute_vr=int(vectors))
+    return max(int(lwork) if info == 0 else 0, 4 * size, 1)      # 4 n: the minimum with vectors
 
 
 def pick_eigenvectors(wi: np.ndarray, v: np.ndarray, columns: np.ndarray) -> np.ndarray:
@@ -66,7 +77,7 @@ def eig_lr(a: np.ndarray, raw: bool = False):
     vl : ndarray (k, k) complex
         vl[:, j]^H A = w[j] vl[:, j]^H.
     """
-    wr, wi, vl, vr, info = lapack.dgeev(a, compute_vl=1, compute_vr=1)
+    wr, wi, vl, vr, info = lapack.dgeev(a, compute_vl=1, compute_vr=1, lwork=_workspace(a.shape[0], True))
     if info != 0:  # pragma: no cover - QR did not converge
         raise np.linalg.LinAlgError(f"dgeev failed (info = {info})")
     if raw:  # (w, wi, vr, vl) with LAPACK's real storage, for pick_eigenvectors
@@ -91,8 +102,9 @@ def eig_stack(a: np.ndarray, left: bool = True):
     wi = np.empty((k, s))
     vr = np.empty((k, s, s))
     vl = np.empty((k, s, s)) if left else None
+    lwork = _workspace(s, True)
     for i in range(k):
-        r, im, lv, rv, info = lapack.dgeev(a[i], compute_vl=int(left), compute_vr=1)
+        r, im, lv, rv, info = lapack.dgeev(a[i], compute_vl=int(left), compute_vr=1, lwork=lwork)
         if info != 0:  # pragma: no cover - QR did not converge
             r = im = np.full(s, np.nan)
             rv = lv = np.full((s, s), np.nan)
@@ -103,30 +115,34 @@ def eig_stack(a: np.ndarray, left: bool = True):
 
 
 def eig_real_stack(a: np.ndarray):
-    """LAPACK's real storage of the eigen-decomposition of each matrix of a stack (K, S, S):
-    (wr, wi, v) with v (K, 2, S, S) the right (v[:, 0]) and left (v[:, 1]) eigenvectors, one
-    ``dgeev`` with both per matrix (NaN where it fails)."""
+    """LAPACK's real storage of the eigen-decomposition of each matrix of a stack (K, S, S),
+    transposed: (wr, wi, rows) with rows (K, 2, S, S) the right (rows[:, 0]) and left (rows[:, 1])
+    eigenvectors, LAPACK's column j as row j; one ``dgeev`` with both per matrix (NaN where it fails)."""
     k, s = a.shape[0], a.shape[-1]
     wr, wi = np.empty((k, s)), np.empty((k, s))
-    v = np.empty((k, 2, s, s))
+    rows = np.empty((k, 2, s, s))
+    lwork = _workspace(s, True)
     for i in range(k):
-        r, im, lv, rv, info = lapack.dgeev(a[i], compute_vl=1, compute_vr=1)
+        r, im, lv, rv, info = lapack.dgeev(a[i], compute_vl=1, compute_vr=1, lwork=lwork)
         if info != 0:  # pragma: no cover - QR did not converge
             r = im = np.full(s, np.nan)
             rv = lv = np.full((s, s), np.nan)
-        wr[i], wi[i], v[i, 0], v[i, 1] = r, im, rv, lv
-    return wr, wi, v
+        wr[i], wi[i], rows[i, 0], rows[i, 1] = r, im, rv.T, lv.T    # LAPACK's columns are contiguous
+    return wr, wi, rows
 
 
-def eigenvector_rows(wi: np.ndarray, v: np.ndarray, columns: np.ndarray) -> np.ndarray:
-    """Complex eigenvectors (K, m, S), one per row, of the chosen columns (K, m) of LAPACK's real
-    storage v (K, S, S), with ``wi`` (K, m) the imaginary parts of their eigenvalues; each chosen
-    column is a real eigenvalue's or the first member (wi > 0) of a pair's, re + i im of columns
-    (j, j+1)."""
-    vt = v.transpose(0, 2, 1)
-    rows = np.arange(v.shape[0])[:, None]
+def eigenvector_rows(wi: np.ndarray, rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """Complex right and left eigenvectors (K, 2, m, S), one per row, of the chosen columns (K, m)
+    of LAPACK's real storage as rows (K, 2, S, S) (:func:`eig_real_stack`), with ``wi`` (K, m) the
+    imaginary parts of their eigenvalues; each chosen column is a real eigenvalue's or the first
+    member (wi > 0) of a pair's, re + i im of columns (j, j+1)."""
+    k, _, s, _ = rows.shape
+    flat = rows.reshape(2 * k * s, s)                 # one take from the flat rows: cheaper than 3-D indexing
+    at = (np.arange(2 * k) * s).reshape(k, 2, 1) + columns[:, None, :]
     pair = wi > 0
-    return vt[rows, columns] + 1j * (vt[rows, columns + pair] * pair[..., None])
+    im = flat.take(at + pair[:, None, :], axis=0)
+    im *= pair[:, None, :, None]
+    return flat.take(at, axis=0) + 1j * im
 
 
 def eigenvalue_derivative_rows(derivative: np.ndarray, vr_rows: np.ndarray, vl_rows: np.ndarray) -> np.ndarray:
@@ -146,8 +162,9 @@ def eigvals_stack(a: np.ndarray) -> np.ndarray:
     """Eigenvalues of each matrix of a stack (K, S, S), one ``dgeev`` without vectors per matrix."""
     k, s = a.shape[0], a.shape[-1]
     out = np.empty((k, s), dtype=complex)
+    lwork = _workspace(s, False)
     for i in range(k):
-        wr, wi, _, _, info = lapack.dgeev(a[i], compute_vl=0, compute_vr=0)
+        wr, wi, _, _, info = lapack.dgeev(a[i], compute_vl=0, compute_vr=0, lwork=lwork)
         out[i] = wr + 1j * wi if info == 0 else np.nan
     return out
 
@@ -173,10 +190,21 @@ def eigenvalue_derivatives(derivative: np.ndarray, w, vr, vl) -> np.ndarray:
 def normalise_shape(gamma: np.ndarray) -> np.ndarray:
     """Scale a mode shape gamma so that its largest component has modulus 1 and argument 0
     (the paper's Table 3); components below 1e-12 of it are set to 0."""
-    k = int(np.argmax(np.abs(gamma)))
-    g = gamma[k]
-    if g == 0:
-        return gamma.astype(complex)
-    out = gamma / g
-    out[np.abs(out) < 1e-12] = 0.0
+    return normalise_shapes(np.asarray(gamma)[None])[0]
+
+
+def normalise_shapes(gammas: np.ndarray) -> np.ndarray:
+    """:func:`normalise_shape` of every row of ``gammas`` (P, n) at once (a row without motion is
+    left as it is, as complex numbers)."""
+    gammas = np.asarray(gammas)
+    top = gammas[np.arange(gammas.shape[0]), np.argmax(np.abs(gammas), axis=1)]
+    moving = top != 0
+    if moving.all():
+        out = gammas / top[:, None]
+        out[np.abs(out) < 1e-12] = 0.0
+        return out
+    out = gammas.astype(complex)
+    scaled = gammas[moving] / top[moving, None]
+    scaled[np.abs(scaled) < 1e-12] = 0.0
+    out[moving] = scaled
     return out
