@@ -160,3 +160,9 @@ def test_hertz_close_to_greenwood_approximation():
 
 def test_shear_modulus():
     assert shear_modulus(2.6e11, 0.3) == pytest.approx(1e11)
+
+
+def test_a_degenerate_contact_ellipse_is_refused_not_divided_by():
+    # a wheel radius of 1e-208 m: the ellipse collapses to a line in floating point
+    with pytest.raises(ValueError, match="degenerate"):
+        hertz_contact(60e3, 3.7e-208, 0.3, 2.1e11, 0.3)

@@ -240,5 +240,8 @@ def hertz_contact(
         minor = major * math.sqrt(1.0 - e2)
     # the major semi-axis lies across the smaller curvature
     a, b = (major, minor) if curv_x <= curv_y else (minor, major)
+    if not (a > 0 and b > 0 and math.isfinite(a * b) and a * b > 0):
+        raise ValueError(f"the contact ellipse is degenerate (semi-axes {a:.3g} m and {b:.3g} m from relative "
+                         f"curvatures {curv_x:.3g} and {curv_y:.3g} 1/m): check the radii")
     p0 = 3.0 * normal_load / (2.0 * math.pi * a * b)
     return HertzContact(a=a, b=b, max_pressure=p0)
