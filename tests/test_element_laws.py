@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
-from hypothesis import strategies as st
 
 from railstab import assemble, bundled_models, load_model, modes
 from railstab.mechanics.assembly import compile_vehicle
