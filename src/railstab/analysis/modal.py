@@ -70,7 +70,7 @@ class Mode:
         return self.eigenvalue.imag != 0.0
 
     def to_dict(self, coordinates: list[str]) -> dict:
-        """The JSON record of CONTRACT.md."""
+        """The JSON record of one mode (docs/output.md, ``railstab modes --format json``)."""
         return {
             "index": self.index,
             "eigenvalue": [float(self.eigenvalue.real), float(self.eigenvalue.imag)],
@@ -186,7 +186,7 @@ class ModalAnalysis:
                 f"{abs(p.imag):.4g}i 1/s, {hz}, {worst.label}")
 
     def to_dict(self) -> dict:
-        """The JSON document of CONTRACT.md (``railstab modes --format json``)."""
+        """The JSON document of docs/output.md (```railstab modes --format json```)."""
         f = self.formulation
         worst = self.least_stable
         return {

@@ -40,7 +40,7 @@ import numpy as np
 
 __all__ = [
     "NEUTRAL_TOL", "RESIDUAL_TOL", "CLUSTER_GAP", "MAX_EIGENVALUE", "REAL_TOL", "MIN_MAC",
-    "margins", "is_neutral", "is_unstable", "is_hopf", "verdict", "verdicts", "cluster_mask",
+    "neutral_band", "margins", "is_neutral", "is_unstable", "is_hopf", "verdict", "verdicts", "cluster_mask",
     "Classification", "classify", "mac", "macs", "VERDICTS",
 ]
 
@@ -59,6 +59,12 @@ REAL_TOL = 1e-7
 MIN_MAC = 0.5
 #: The verdicts, from best to worst.
 VERDICTS = ("stable", "marginal", "unstable")
+
+
+def neutral_band(modulus):
+    """NEUTRAL_TOL |p|: the half-width of the neutral band about Re p = 0 at eigenvalues of modulus
+    ``modulus`` (1/s); the search's tests at the two ends of an interval give the larger modulus."""
+    return NEUTRAL_TOL * np.asarray(modulus)
 
 
 def margins(eigenvalues):

@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...linear.eigen import eig_real_stack, eigenvector_rows, eigvals_stack
-from ...linear.stability import MAX_EIGENVALUE, NEUTRAL_TOL, cluster_mask, is_hopf, macs, margins
+from ...linear.stability import MAX_EIGENVALUE, cluster_mask, is_hopf, is_neutral, macs, margins, neutral_band
 from .kernels import hermite_bracket_root, hermite_interior_max, pair_modes, scan_speeds
 
 __all__ = ["SearchSettings", "Found", "SystemSearch", "search", "SCAN_RATIO", "MAX_SPLITS", "DIP_MARGIN",
@@ -333,7 +333,7 @@ def _dip_splits(a: _Stack, b: _Stack, ib, ok, splits, st: SearchSettings) -> np.
     da, db = a.d.real, b.d[rows, ib].real
     va, vb = a.speed[:, None], b.speed[:, None]
     h = vb - va
-    band = NEUTRAL_TOL * np.maximum(np.abs(pa), np.abs(pb))
+    band = neutral_band(np.maximum(np.abs(pa), np.abs(pb)))
     top_end = np.maximum(ra, rb)
     smaller = -top_end          # min(-ra, -rb): where it matters both are negative, so the same number
     m0, m1 = da * h, db * h
@@ -629,8 +629,7 @@ def _all_crossings(eng, walks, splitting, ia, ib, ok, st, requests) -> None:
         for u in np.flatnonzero(ok[t]):
             i, j = int(ia[t, u]), int(ib[t, u])
             pa, pb = a.ev[i], b.ev[j]
-            if abs(pa.real) <= NEUTRAL_TOL * abs(pa) or abs(pb.real) <= NEUTRAL_TOL * abs(pb) \
-                    or (pa.real < 0) == (pb.real < 0):
+            if is_neutral(pa) or is_neutral(pb) or (pa.real < 0) == (pb.real < 0):
                 continue
             items.append((w.system, a, i, b, j))
             owner.append(t)
