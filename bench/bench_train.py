@@ -64,8 +64,7 @@ def main():
         model, t_load, m0 = stage(lambda: model_from_dict(raw))
         sm, t_asm, m1 = stage(lambda: assemble(model))
         form, t_form, m2 = stage(lambda: formulate(sm, "nullspace", deflated=True))
-        solver = CriticalSpeedSolver.__new__(CriticalSpeedSolver)
-        solver.model, solver.method, solver.formulation, solver._scales = model, "nullspace", form, None
+        solver = CriticalSpeedSolver.from_formulation(model, form)
         LAPACK[0] = 0.0
         res, t_search, m3 = stage(lambda: solver.solve(10.0, 100.0))
         lapack = LAPACK[0]

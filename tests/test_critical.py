@@ -248,3 +248,17 @@ def test_a_failed_search_leaves_no_stale_state():
         with pytest.raises(RequestError, match="speed range must lie within"):
             s.solve(1.0, 2e5, all_crossings=True)
     assert s.solve(10.0, 100.0).critical_speed == pytest.approx(_first_crossing("cooperrider"), rel=2e-6)
+
+
+def test_a_solver_from_a_formulation_equals_the_solver_of_the_model():
+    from railstab import CriticalSpeedSolver, assemble, formulate, load_model
+    from railstab.errors import RequestError
+
+    model = load_model("cooperrider")
+    own = CriticalSpeedSolver(model).solve(10.0, 100.0)
+    made = CriticalSpeedSolver.from_formulation(model, formulate(assemble(model), "nullspace", deflated=True))
+    other = made.solve(10.0, 100.0)
+    assert other.critical_speed == own.critical_speed and other.evaluations == own.evaluations
+    assert other.critical.label == own.critical.label
+    with pytest.raises(RequestError, match="not made from this model"):
+        CriticalSpeedSolver.from_formulation(load_model("paper-18-100", variant="SAJ"), made.formulation)

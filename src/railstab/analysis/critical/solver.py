@@ -147,6 +147,25 @@ class CriticalSpeedSolver:
         self.formulation: Formulation = formulate(assemble(model), method, deflated=method == "nullspace")
         self._scales = None
 
+    @classmethod
+    def from_formulation(cls, model: Model, formulation: Formulation) -> "CriticalSpeedSolver":
+        """A solver on a formulation already built (``formulate(assemble(model), method, ...)``), for
+        timing the stages apart or searching a formulation made otherwise.
+
+        Parameters
+        ----------
+        model : Model
+            The model the formulation was made from (for the labels of the modes).
+        formulation : Formulation
+        """
+        if not isinstance(model, Model) or not isinstance(formulation, Formulation):
+            raise RequestError("from_formulation needs a Model and the Formulation made from it")
+        if list(formulation.matrices.coordinates) != list(model.coordinates):
+            raise RequestError("the formulation was not made from this model (its coordinates differ)")
+        solver = cls.__new__(cls)
+        solver.model, solver.method, solver.formulation, solver._scales = model, formulation.method, formulation, None
+        return solver
+
     def solve(self, vmin, vmax, tol: float = 1e-6, all_crossings: bool = False, verify: int | str = 0
               ) -> CriticalSpeed:
         """The critical speed in [vmin, vmax] (m/s, or strings with units); see :func:`critical_speed`."""
