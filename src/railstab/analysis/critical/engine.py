@@ -355,22 +355,17 @@ def _dip_splits(a: _Stack, b: _Stack, ib, ok, splits, st: SearchSettings) -> np.
     return np.where(has, at, np.nan)
 
 
-def _locate(eng: _Engine, idx, a: list, b: list, st: SearchSettings, pairs=None) -> list:
-    """The loss of stability inside each bracket [a, b] with g(a) <= 0 < g(b), step 4: a root of g
-    by Newton on the crossing eigenvalue's margin; a Found per bracket, or None without convergence.
-    ``pairs``: (ib, ok) of :func:`pair_modes` for the brackets, when known."""
-    tol = st.tol
-    sa, sb = _Stack(a), _Stack(b)
-    q = len(a)
-    rows = np.arange(q)
-    lo, hi = sa.speed.copy(), sb.speed.copy()
+def _start_points(sa: _Stack, sb: _Stack, pairs=None):
+    """Step 4's first guess in each bracket [a, b]: the secant of g, improved by Newton from the
+    unstable end, replaced by the root of the crossing mode's Hermite interpolant when that is inside
+    the bracket; (speeds, the most unstable eigenvalue at b per bracket)."""
+    rows = np.arange(sa.speed.size)
+    lo, hi = sa.speed, sb.speed
     mb = margins(sb.ev)
     if not sb.valid.all():
         mb[~sb.valid] = -np.inf
     kb = np.argmax(mb, axis=1)
     ga, gb = sa.g, mb[rows, kb]
-    # starting point: secant of g, improved by Newton from the unstable end, replaced by the root of
-    # the crossing mode's Hermite interpolant when that is inside the bracket
     v = lo + ga / (ga - gb) * (hi - lo)
     db = sb.d.real[rows, kb]
     good = (db > 0) & np.isfinite(db)
@@ -386,6 +381,37 @@ def _locate(eng: _Engine, idx, a: list, b: list, st: SearchSettings, pairs=None)
     if usable.any():
         vh = hermite_bracket_root(lo, hi, ma, gb, dja, db)
         v = np.where(usable & (lo < vh) & (vh < hi), vh, v)
+    return v, kb
+
+
+def _crossing_modes(s: _Stack, best: list, kbest: list, todo: list):
+    """The margin g and the crossing eigenvalue of each sample of a Newton round: the most unstable
+    one, except on the stable side, where it is the one most like (MAC) the most unstable one at the
+    bracket's unstable end; (g, the most unstable, the crossing one)."""
+    marg = margins(s.ev)
+    if not s.valid.all():
+        marg[~s.valid] = -np.inf
+    kmax = marg.argmax(axis=1)
+    g = marg[np.arange(len(todo)), kmax]
+    k = kmax.copy()
+    stable_rows = np.flatnonzero(g < 0)
+    if stable_rows.size:
+        ref = np.stack([best[todo[u]].vec[kbest[todo[u]]] for u in stable_rows.tolist()])
+        overlap = macs(ref[:, None, :], s.vec[stable_rows])
+        overlap[~s.valid[stable_rows]] = -1.0        # padded entries
+        k[stable_rows] = overlap.argmax(axis=1)
+    return marg, g, kmax, k
+
+
+def _locate(eng: _Engine, idx, a: list, b: list, st: SearchSettings, pairs=None) -> list:
+    """The loss of stability inside each bracket [a, b] with g(a) <= 0 < g(b), step 4: a root of g
+    by Newton on the crossing eigenvalue's margin; a Found per bracket, or None without convergence.
+    ``pairs``: (ib, ok) of :func:`pair_modes` for the brackets, when known."""
+    tol = st.tol
+    sa, sb = _Stack(a), _Stack(b)
+    q = len(a)
+    v, kb = _start_points(sa, sb, pairs)
+    lo, hi = sa.speed.copy(), sb.speed.copy()
     best = list(b)                      # per bracket: the unstable end and its most unstable eigenvalue
     kbest = kb.tolist()
     newton = [None] * q
@@ -398,22 +424,8 @@ def _locate(eng: _Engine, idx, a: list, b: list, st: SearchSettings, pairs=None)
             break
         samples = eng.analyse(idx[todo], [v[t] for t in todo])
         s = _Stack(samples)
-        marg = margins(s.ev)
-        if not s.valid.all():
-            marg[~s.valid] = -np.inf
-        kmax = marg.argmax(axis=1)
+        marg, g, kmax, k = _crossing_modes(s, best, kbest, todo)
         r_ = np.arange(len(todo))
-        g = marg[r_, kmax]
-        k = kmax.copy()
-        stable_rows = np.flatnonzero(g < 0)
-        if stable_rows.size:
-            # on the stable side the crossing eigenvalue is the one most like (MAC) the most unstable one
-            # at the unstable end of the bracket
-            ref = np.stack([best[todo[u]].vec[kbest[todo[u]]] for u in stable_rows.tolist()])
-            vec = s.vec[stable_rows]
-            overlap = macs(ref[:, None, :], vec)
-            overlap[~s.valid[stable_rows]] = -1.0        # padded entries
-            k[stable_rows] = overlap.argmax(axis=1)
         r, dr = marg[r_, k].tolist(), s.d.real[r_, k].tolist()
         steps = [-ru / du if du != 0 and math.isfinite(du) else math.inf for ru, du in zip(r, dr)]
         checks, later = [], []
