@@ -11,6 +11,9 @@ the bogie centres at +-9.5 m, the car length 20 m, the couplers 10 MN/m longitud
 
 from __future__ import annotations
 
+import json
+import sys
+
 G, AB, C11, C22 = 79.2e9, 39.599e-6, 4.1246, 3.5631     # creep: G ab C11, G ab C22 (cooperrider.toml)
 
 
@@ -43,3 +46,30 @@ def train(cars: int, speed: float = 50.0) -> dict:
                                 "at": [[-10.0, 0.0], [10.0, 0.0]], "stiffness": {"x": 1e7, "y": 1e5}})
     return {"model": {"name": f"train of {cars} cars", "speed": speed}, "bodies": bodies, "wheelsets": wheelsets,
             "connections": connections}
+
+
+def _value(x) -> str:
+    """A TOML value: numbers, strings (JSON's quoting is TOML's for these names), arrays, inline tables."""
+    if isinstance(x, dict):
+        return "{ " + ", ".join(f"{k} = {_value(v)}" for k, v in x.items()) + " }"
+    if isinstance(x, (list, tuple)):
+        return "[" + ", ".join(_value(v) for v in x) + "]"
+    if isinstance(x, str):
+        return json.dumps(x)
+    return repr(float(x)) if isinstance(x, float) else str(x)
+
+
+def to_toml(raw: dict) -> str:
+    """The model file of a raw model of :func:`train` (tables, then arrays of tables)."""
+    lines = []
+    for key, item in raw.items():
+        if isinstance(item, dict):
+            lines += [f"[{key}]"] + [f"{k} = {_value(v)}" for k, v in item.items()] + [""]
+        else:
+            for entry in item:
+                lines += [f"[[{key}]]"] + [f"{k} = {_value(v)}" for k, v in entry.items()] + [""]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":      # python bench/trains.py CARS > train.toml
+    print(to_toml(train(int(sys.argv[1]) if len(sys.argv) > 1 else 1)), end="")

@@ -136,7 +136,12 @@ def test_verify_auto_scales_with_the_search(cli):
     code, out, _ = cli("critical-speed", "cooperrider", "--format", "json")
     doc = json.loads(out)
     search = doc["evaluations"] - doc["verification_speeds"]
-    assert code == 0 and doc["verification_speeds"] == max(8, min(200, round(2.5 * search)))
+    from railstab.analysis.critical.engine import VERIFY_MAX, VERIFY_MIN, VERIFY_PER_ANALYSIS
+
+    assert VERIFY_PER_ANALYSIS <= 2.5       # an eigenvalue-only dgeev costs 0.4 to 0.6 of the search's
+    assert code == 0 and doc["verification_speeds"] == max(VERIFY_MIN, min(VERIFY_MAX, round(VERIFY_PER_ANALYSIS
+                                                                                             * search)))
+    assert doc["verification_speeds"] > 8     # cooperrider's search takes enough analyses to scale
     code, out, _ = cli("critical-speed", "cooperrider", "--verify", "0", "--format", "json")
     assert json.loads(out)["verification_speeds"] == 0
     code, _, err = cli("critical-speed", "cooperrider", "--verify", "many")

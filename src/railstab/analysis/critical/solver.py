@@ -206,9 +206,8 @@ def critical_speed(model: Model | str, vmin, vmax, tol: float = 1e-6,
         Also check max Re p on this many speeds (geometric grid, eigenvalues only) below the
         result, and restart from any instability found there: a guard against windows of
         instability too narrow or shallow for the Hermite dip test (they are rare).  ``"auto"``
-        (the command line's default) takes about as many speeds as cost the search's own
-        eigen-analyses (2.5 per analysis, 8 to 200), so the check never costs much more than
-        the search, whatever the model's size (``docs/performance.md``).  Counted in
+        (the command line's default) takes 2 speeds per eigen-analysis of the search (8 to
+        200), so the check costs less than the search, whatever the model's size (``docs/performance.md``).  Counted in
         ``evaluations``.
 
     Returns
