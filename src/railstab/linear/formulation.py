@@ -157,9 +157,8 @@ class InverseSpeedFamily:
         self.shape_map = shapes
         # A1 acts on the leading block of states only (the velocities, the creep damping): the
         # rows and columns beyond it are zero, which products with dA/dV need not visit
-        nonzero = (self.inverse_speed != 0).any(axis=0)
-        nz = np.flatnonzero(nonzero.any(axis=0) | nonzero.any(axis=1))
-        self._lead = int(nz.max()) + 1 if nz.size else 0
+        rows, cols = np.nonzero((self.inverse_speed != 0).any(axis=0))
+        self._lead = max(int(rows.max()), int(cols.max())) + 1 if rows.size else 0
 
     @property
     def systems(self) -> int:
@@ -250,11 +249,12 @@ def independent_constraints(constraints: np.ndarray, names: list[str], tol: floa
         return np.zeros((0, n)), [], []
     big = np.abs(constraints).max(axis=1)
     nonzero = big > 0
-    safe = np.where(nonzero, big, 1.0)
+    every = bool(nonzero.all())
+    safe = big if every else np.where(nonzero, big, 1.0)
     scaled = constraints / safe[:, None]
     norm = safe * np.sqrt((scaled * scaled).sum(axis=1))     # np.linalg.norm; no overflow for huge coefficients
-    unit = constraints / np.where(nonzero, norm, 1.0)[:, None]
-    if m <= n and nonzero.all():
+    unit = constraints / (norm if every else np.where(nonzero, norm, 1.0))[:, None]
+    if m <= n and every:
         # scipy.linalg.qr(unit.T, mode="r") called as it calls LAPACK (workspace query, then dgeqrf),
         # without its Python overhead
         a = np.asarray_chkfinite(unit.T)
@@ -336,17 +336,20 @@ def zero_multiplicity(a: np.ndarray, tol: float = ZERO_RANK_TOL) -> int:
 def _scaled_many(mats, lower):
     """L^-1 x L^-T of several stacks of matrices, with two solves for all of them."""
     c = len(mats)
-    k = lower.shape[-1]
+    p, k = lower.shape[0], lower.shape[-1]
     y = np.linalg.solve(lower, np.concatenate(mats, axis=2))                        # L^-1 [x1 x2 ...]
-    yt = np.concatenate([np.swapaxes(y[:, :, i * k:(i + 1) * k], 1, 2) for i in range(c)], axis=2)
+    # [(L^-1 x1)^T (L^-1 x2)^T ...]: the blocks of y transposed, side by side, in one copy
+    yt = y.reshape(p, k, c, k).transpose(0, 3, 2, 1).reshape(p, k, c * k)
     z = np.linalg.solve(lower, yt)                                                  # L^-1 (L^-1 x)^T
-    return [np.swapaxes(z[:, :, i * k:(i + 1) * k], 1, 2) for i in range(c)]
+    return list(z.reshape(p, k, c, k).transpose(2, 0, 3, 1))     # block i of z, transposed (views)
 
 
 def _norms(x):
     """Frobenius norms of a stack of matrices: the scale of the rank decisions (within sqrt(k) of the
     largest singular value, and a product and a sum instead of an SVD); scaled where squares
     would overflow."""
+    if np.abs(x).max(initial=0.0) < 1e150:        # (not NaN either)
+        return np.sqrt((x * x).sum(axis=(-2, -1)))
     big = np.abs(x).max(axis=(-2, -1), initial=0.0)
     if (big < 1e150).all():
         return np.sqrt((x * x).sum(axis=(-2, -1)))
@@ -429,9 +432,8 @@ def zero_structure(mass, damping, creep, stiffness, tol: float = ZERO_RANK_TOL, 
         every = False
         safe = np.where(ok[:, None, None], mass, np.eye(k))
         lower = np.linalg.cholesky(safe)
-    zero = np.zeros(p, dtype=int)
-    out = ZeroStructure(zero.copy(), zero.copy(), zero.copy(), np.zeros(p, dtype=bool), ok, lower,
-                        [None] * p, [None] * p)
+    counts = np.zeros((3, p), dtype=int)      # d, d - rank T and f: the rows of one array
+    out = ZeroStructure(counts[0], counts[1], counts[2], np.zeros(p, dtype=bool), ok, lower, [None] * p, [None] * p)
     if k == 0:
         return out
     sub = ok[:, None, None]
@@ -442,40 +444,49 @@ def zero_structure(mass, damping, creep, stiffness, tol: float = ZERO_RANK_TOL, 
     null = np.where(smax[:, None] > 0, sv <= thresh, True)
     out.doubtful |= ((sv > thresh) & (sv <= ZERO_DOUBT * thresh)).any(axis=1)
     out.null[:] = null.sum(axis=1)
-    for d in sorted(set(out.null[ok].tolist())):
+    dims = sorted(set(out.null[ok].tolist()))
+    reps = len(speeds)
+    for d in dims:
         if d == 0:
             continue
-        sel = np.flatnonzero(ok & (out.null == d))
-        at = slice(None) if sel.size == p else sel     # every system: views, no copies
+        # the systems with this d: every system (the common case) as views, no copies
+        sel = np.arange(p) if every and len(dims) == 1 else np.flatnonzero(ok & (out.null == d))
+        g = sel.size
+        at = slice(None) if g == p else sel
         u0 = np.swapaxes(vh[at, k - d:, :], 1, 2).copy()    # right null vectors of K~ (scaled)
-        f = np.zeros(sel.size, dtype=int)
+        f = np.zeros(g, dtype=int)
         if free_motions:
             # free motions: the common null space of K~, B~ and F1~, each relative to its own scale
-            blocks = [kt[at] / np.where(smax[at] > 0, smax[at], 1.0)[:, None, None]]
-            for x in (bt[at], ft[at]):
-                s = _norms(x)
-                blocks.append(x / np.where(s > 0, s, 1.0)[:, None, None])
-            _, ss, vs = np.linalg.svd(np.concatenate(blocks, axis=1))
-            free = ss <= tol
+            stacked = np.empty((g, 3 * k, k))
+            sk = smax[at]
+            np.divide(kt[at], np.where(sk > 0, sk, 1.0)[:, None, None], out=stacked[:, :k])
+            for j, x in ((1, bt[at]), (2, ft[at])):
+                sx = _norms(x)
+                np.divide(x, np.where(sx > 0, sx, 1.0)[:, None, None], out=stacked[:, j * k:(j + 1) * k])
+            _, ss, vs = np.linalg.svd(stacked)
             out.doubtful[at] |= ((ss > tol) & (ss <= ZERO_DOUBT * tol)).any(axis=1)
-            f = np.minimum(free.sum(axis=1), d)
+            f = np.minimum((ss <= tol).sum(axis=1), d)
             for fv in sorted(set(f[f > 0].tolist())):
-                g = np.flatnonzero(f == fv)
-                z = np.swapaxes(vs[g, k - fv:, :], 1, 2)                  # the free motions (G, k, f)
-                rest = u0[g] - z @ (np.swapaxes(z, 1, 2) @ u0[g])       # the rest of ker K~, orthogonal to them
+                grp = np.flatnonzero(f == fv)
+                whole = grp.size == g
+                ug = u0 if whole else u0[grp]
+                z = np.swapaxes(vs[:, k - fv:, :] if whole else vs[grp, k - fv:, :], 1, 2)   # free motions (G, k, f)
+                rest = ug - z @ (np.swapaxes(z, 1, 2) @ ug)          # the rest of ker K~, orthogonal to them
                 ur = np.linalg.svd(rest)[0][:, :, :d - fv]
-                u0[g] = np.concatenate([z, ur], axis=2)
-        w0 = u[at, :, k - d:]                                 # left null vectors
-        # T = W0^H D~(V) U0 at every speed of ``speeds`` at once
+                if whole:
+                    u0[:, :, :fv] = z
+                    u0[:, :, fv:] = ur
+                else:
+                    u0[grp] = np.concatenate([z, ur], axis=2)
+        # T = W0^H D~(V) U0 at every speed of ``speeds`` at once (W0: the left null vectors)
         b_sel, f_sel = bt[at], ft[at]
         dts = np.concatenate([b_sel + f_sel / v for v in speeds])
-        reps = len(speeds)
-        tm = np.swapaxes(np.concatenate([w0] * reps), 1, 2) @ dts @ np.concatenate([u0] * reps)
+        tm = (np.swapaxes(u[at, :, k - d:], 1, 2) @ dts.reshape(reps, g, k, k) @ u0).reshape(reps * g, d, d)
         scale = _norms(dts)
         st = np.linalg.svd(tm, compute_uv=False)
         big = st > (tol * scale)[:, None]
-        ranks = np.where(scale > 0, big.sum(axis=1), 0).reshape(reps, sel.size)
-        near = (big & (st <= (ZERO_DOUBT * tol * scale)[:, None])).any(axis=1).reshape(reps, sel.size)
+        ranks = np.where(scale > 0, big.sum(axis=1), 0).reshape(reps, g)
+        near = (big & (st <= (ZERO_DOUBT * tol * scale)[:, None])).any(axis=1).reshape(reps, g)
         chains = d - ranks.max(axis=0)
         out.chains[at] = chains
         out.doubtful[at] |= near.any(axis=0) | (f > chains)
@@ -564,43 +575,52 @@ def deflate_stack(mass, damping, creep, stiffness, basis=None, valid=None, struc
         return groups
     # the distinct (d, f, chains), most frequent first, then in lexicographic order
     count = Counter(zip(zs.null[ok].tolist(), zs.free[ok].tolist(), zs.chains[ok].tolist()))
+    p = ok.size
     for d, f, chains in sorted(count, key=lambda key: (-count[key], key)):
-        sel = np.flatnonzero(ok & (zs.null == d) & (zs.free == f) & (zs.chains == chains))
-        groups.append(_deflate_group(sel, mass[sel], damping[sel], creep[sel], stiffness[sel], zs, d, f,
-                                     chains, basis, k))
+        if count[d, f, chains] == p:       # every system (the common case): the stacks themselves
+            sel, parts = np.arange(p), (mass, damping, creep, stiffness)
+        else:
+            sel = np.flatnonzero(ok & (zs.null == d) & (zs.free == f) & (zs.chains == chains))
+            parts = (mass[sel], damping[sel], creep[sel], stiffness[sel])
+        groups.append(_deflate_group(sel, *parts, zs, d, f, chains, basis, k))
     return groups
 
 
 def _deflate_group(sel, mass, damping, creep, stiffness, zs, d, f, chains, basis, k) -> DeflatedGroup:
     g = sel.size
+    whole = g == zs.valid.size
     sol = np.linalg.solve(mass, np.concatenate([damping, creep, stiffness], axis=2))
-    x0, x1, gm = -sol[:, :, :k], -sol[:, :, k:2 * k], -sol[:, :, 2 * k:]
-    lower_t = np.swapaxes(zs.lower[sel], 1, 2)
+    np.negative(sol, out=sol)
+    x0, x1, gm = sol[:, :, :k], sol[:, :, k:2 * k], sol[:, :, 2 * k:]      # -M^-1 [D, F1, K]
+    lower_t = np.swapaxes(zs.lower if whole else zs.lower[sel], 1, 2)
     rows = None
     if d:
-        u0 = np.array([zs.nullvecs[i] for i in sel])
+        u0 = zs.nullvecs[sel[0]][None] if g == 1 else np.array([zs.nullvecs[i] for i in sel])
         ker, _ = np.linalg.qr(np.linalg.solve(lower_t, u0))       # ker K in the unscaled coordinates
         w1 = _orthonormal_complement(ker, k)
         gm = gm @ w1
         rows = np.swapaxes(w1, 1, 2)
     velocity = free = feedback = None
     if f:
-        c = np.array([zs.freevecs[i] for i in sel])
+        c = zs.freevecs[sel[0]][None] if g == 1 else np.array([zs.freevecs[i] for i in sel])
         z0, _ = np.linalg.qr(np.linalg.solve(lower_t, u0 @ c))   # free motions, unscaled, orthonormal
         z1 = _orthonormal_complement(z0, k)
         z1t, z0t = np.swapaxes(z1, 1, 2), np.swapaxes(z0, 1, 2)
         rows_z1 = (np.eye(k)[None] if rows is None else rows) @ z1
         a0, a1 = _state_blocks(z1t @ x0 @ z1, z1t @ x1 @ z1, z1t @ gm, rows_z1)
         pos = gm.shape[2]
-        r0 = np.concatenate([z0t @ x0 @ z1, z0t @ gm], axis=2)
-        r1 = np.concatenate([z0t @ x1 @ z1, np.zeros((g, f, pos))], axis=2)
+        r0 = np.empty((g, f, k - f + pos))
+        np.matmul(z0t @ x0, z1, out=r0[:, :, :k - f])
+        np.matmul(z0t, gm, out=r0[:, :, k - f:])
+        r1 = np.zeros((g, f, k - f + pos))
+        np.matmul(z0t @ x1, z1, out=r1[:, :, :k - f])
         velocity, free, feedback = z1, z0, (r0, r1)
     else:
         a0, a1 = _state_blocks(x0, x1, gm, rows)
     shapes = ShapeMap(0, k - f, basis if basis is None or basis.ndim == 2 else basis[sel], velocity, free,
                       feedback)
     family = InverseSpeedFamily(a0, a1, chains - f, shapes)
-    return DeflatedGroup(sel, family, d + f, zs.doubtful[sel].copy())
+    return DeflatedGroup(sel, family, d + f, zs.doubtful[sel])
 
 
 # ----------------------------------------------------------------------------- one system
@@ -734,23 +754,25 @@ class Formulation:
 
 
 def _check_finite(*mats) -> None:
-    if not all(np.all(np.isfinite(m)) for m in mats):
+    if not all(np.isfinite(m).all() for m in mats):
         raise RequestError("the state matrix overflows: masses, stiffnesses or dimensions of the model are "
                            "out of any physical range")
 
 
 def _check_mass(sm) -> None:
-    d = np.diag(sm.mass)
-    if np.any(~(d > 0)):
+    d = np.diagonal(sm.mass)
+    if not (d > 0).all():
         bad = [c for c, v in zip(sm.coordinates, d) if not v > 0]
         raise RequestError(f"the mass matrix is not positive definite (coordinates {', '.join(bad)})")
 
 
 def _reduced(sm, basis):
     """N^T X N of M, B, F1 and C + K of one system, each a stack of one."""
-    stack = np.stack([sm.mass, sm.damping, sm.creep_damping, sm.total_stiffness()])
-    red = reduce_stack(basis, stack)
-    return tuple(red[i][None] for i in range(4))
+    n = sm.mass.shape[0]
+    stack = np.empty((4, n, n))
+    stack[0], stack[1], stack[2] = sm.mass, sm.damping, sm.creep_damping
+    np.add(sm.stiffness, sm.creep_stiffness, out=stack[3])        # sm.total_stiffness()
+    return tuple(reduce_stack(basis, stack)[:, None])
 
 
 def _deflated_of(sm, kept, names, dropped, basis=None) -> Formulation:

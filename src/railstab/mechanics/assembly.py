@@ -115,37 +115,64 @@ class TermTable:
         self.terms, self.n = [t for t in terms if t.index.size], n
         # entry e of term k is (i, j) = (index[a], index[b]) with a, b = divmod(e, size): the block's
         # entries in row-major order, at base + i n + j (base: the term's matrix)
-        sizes = np.array([t.index.size for t in self.terms], dtype=int)
+        if not self.terms:
+            self.term, self.where, self.block = np.zeros(0, dtype=int), np.zeros(0, dtype=int), np.zeros(0)
+            return
+        matrix, _, _, _, indexes, blocks = zip(*self.terms)      # the terms' fields, column by column
+        sizes = np.fromiter(map(len, indexes), dtype=int, count=len(indexes))
         counts = sizes * sizes
         self.term = np.repeat(np.arange(sizes.size), counts)
-        local = np.arange(self.term.size) - (np.cumsum(counts) - counts)[self.term]
-        size = sizes[self.term]
-        start = (np.cumsum(sizes) - sizes)[self.term]
-        index = np.concatenate([t.index for t in self.terms]) if self.terms else np.zeros(0, dtype=int)
-        base = np.array([MATRICES.index(t.matrix) for t in self.terms], dtype=int) * (n * n)
-        self.where = base[self.term] + index[start + local // size] * n + index[start + local % size]
-        self.block = np.concatenate([t.block.ravel() for t in self.terms]).astype(float, copy=False) \
-            if self.terms else np.zeros(0)
+        first = np.cumsum(counts)
+        first -= counts
+        local = np.arange(self.term.size)
+        local -= first[self.term]
+        start = np.cumsum(sizes)
+        start -= sizes
+        row, col = np.divmod(local, sizes[self.term])
+        at = start[self.term]
+        index = np.concatenate(indexes)
+        where = np.fromiter(map(_MATRIX_NUMBER.__getitem__, matrix), dtype=int, count=len(matrix))[self.term]
+        where *= n * n
+        where += index[at + row] * n
+        where += index[at + col]
+        self.where = where
+        self.block = np.concatenate([b.ravel() for b in blocks]).astype(float, copy=False)
 
     def coefficients(self, values: Mapping[str, Mapping], points: int) -> np.ndarray:
         """The coefficient of every term at every point, (points, terms)."""
-        out = np.empty((points, len(self.terms)))
         with np.errstate(over="ignore", invalid="ignore"):
-            for k, t in enumerate(self.terms):
-                out[:, k] = t.coefficient(values[t.element])
+            return self._coefficients(values, points)
+
+    def _coefficients(self, values, points):
+        coefs = [t.coefficient(values[t.element]) for t in self.terms]
+        try:        # every coefficient a number (a model's own values): one array
+            flat = np.array(coefs, dtype=float)
+        except (TypeError, ValueError):      # numbers and arrays of values at the points
+            flat = None
+        out = np.empty((points, len(coefs)))
+        if flat is not None and flat.ndim == 1:
+            out[:] = flat
+        else:
+            for k, c in enumerate(coefs):
+                out[:, k] = c
         return out
 
     def matrices(self, values: Mapping[str, Mapping], points: int = 1) -> dict[str, np.ndarray]:
         """The matrices (``points``, n, n) of :data:`MATRICES` as sums of the terms in their order
         (one ``bincount``: every entry's contributions are added in the terms' order, whatever the
         number of points)."""
+        flat = self.sums(values, points)
+        return {m: flat[:, k] for k, m in enumerate(MATRICES)}
+
+    def sums(self, values: Mapping[str, Mapping], points: int = 1) -> np.ndarray:
+        """The matrices of :meth:`matrices` as one array (``points``, len(MATRICES), n, n)."""
         n, size = self.n, len(MATRICES) * self.n * self.n
         with np.errstate(over="ignore", invalid="ignore"):
-            vals = self.coefficients(values, points)[:, self.term] * self.block
-        where = (np.arange(points)[:, None] * size + self.where).ravel()
+            vals = self._coefficients(values, points)[:, self.term]
+            vals *= self.block
+        where = self.where if points == 1 else (np.arange(points)[:, None] * size + self.where).ravel()
         flat = np.bincount(where, weights=vals.ravel(), minlength=points * size)
-        flat = flat.reshape(points, len(MATRICES), n, n)
-        return {m: flat[:, k] for k, m in enumerate(MATRICES)}
+        return flat.reshape(points, len(MATRICES), n, n)
 
 
 def sum_terms(terms: list[Term], values: Mapping[str, Mapping], n: int, points: int = 1) -> dict[str, np.ndarray]:
@@ -206,9 +233,11 @@ class CompiledSystem:
 
     def matrices(self, source: str = "") -> SystemMatrices:
         """The assembled M, B, C, F1, K and L (:func:`sum_terms` with the vehicle's own values)."""
-        mats = {m: x[0] for m, x in self.table.matrices(self.values).items()}
+        flat = self.table.sums(self.values)[0]
+        mats = dict(zip(MATRICES, flat))
         lmat, names = self.constraint_matrix()
-        check_finite(mats, lmat, source)
+        if not (np.isfinite(flat).all() and np.isfinite(lmat).all()):
+            check_finite(mats, lmat, source)       # raises, naming the matrix
         return SystemMatrices(coordinates=list(self.coordinates), constraints=lmat, constraint_names=names, **mats)
 
     def forces(self, q: np.ndarray, qd: np.ndarray, speed: float) -> np.ndarray:
@@ -225,6 +254,7 @@ class CompiledSystem:
         return np.concatenate(parts) if parts else np.zeros(0)
 
 
+_MATRIX_NUMBER = {m: k for k, m in enumerate(MATRICES)}
 _LABELS = {"mass": "M", "stiffness": "C", "damping": "B", "creep_damping": "F", "creep_stiffness": "K"}
 
 

@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 __all__ = ["GROUND", "BODY_DOFS", "WHEELSET_DOFS", "DIRECTIONS", "INERTIA_FIELDS", "point_jacobian",
-           "point_displacement", "point_jacobian_at", "involves", "direction_dimension"]
+           "relative_jacobian", "point_displacement", "point_jacobian_at", "involves", "direction_dimension"]
 
 #: The fixed body.
 GROUND = "ground"
@@ -41,16 +41,45 @@ def point_jacobian(dofs, point) -> np.ndarray:
     A point [a, b] moves by (x - b psi, y + a psi, psi) for a small yaw psi; spin moves no
     point of the plane.
     """
-    a, b = point
     out = np.zeros((3, len(dofs)))
-    for k, dof in enumerate(dofs):
-        if dof == "x":
-            out[0, k] = 1.0
-        elif dof == "y":
-            out[1, k] = 1.0
-        elif dof == "yaw":
-            out[0, k], out[1, k], out[2, k] = -b, a, 1.0
+    _fill_jacobian(out, 0, dofs, point, 1.0)
     return out
+
+
+def relative_jacobian(first, second) -> np.ndarray:
+    """The linearized displacement of a point of one body relative to a point of another.
+
+    Parameters
+    ----------
+    first, second : tuple (dofs, point) or None
+        The two bodies' coordinates and points (None: the ground, no coordinates).
+
+    Returns
+    -------
+    ndarray (3, n1 + n2)
+        [J1, -J2], J the :func:`point_jacobian` of each point: the same numbers as
+        ``np.concatenate([J1, -J2], axis=1)`` (the zeros of -J2 negative), made in one array.
+    """
+    n1 = 0 if first is None else len(first[0])
+    out = np.zeros((3, n1 + (0 if second is None else len(second[0]))))
+    if first is not None:
+        _fill_jacobian(out, 0, first[0], first[1], 1.0)
+    if second is not None:
+        out[:, n1:] = -0.0
+        _fill_jacobian(out, n1, second[0], second[1], -1.0)
+    return out
+
+
+def _fill_jacobian(out, start, dofs, point, sign) -> None:
+    """Columns ``start:`` of ``out`` (zeros) set to ``sign`` times the point's jacobian."""
+    a, b = point
+    for k, dof in enumerate(dofs, start):
+        if dof == "x":
+            out[0, k] = sign
+        elif dof == "y":
+            out[1, k] = sign
+        elif dof == "yaw":
+            out[0, k], out[1, k], out[2, k] = -b * sign, a * sign, sign
 
 
 def point_displacement(dofs, point, values) -> np.ndarray:

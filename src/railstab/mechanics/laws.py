@@ -32,7 +32,7 @@ from typing import Any, Callable, Mapping, NamedTuple
 
 import numpy as np
 
-from .kinematics import DIRECTIONS, GROUND, INERTIA_FIELDS, point_displacement, point_jacobian, point_jacobian_at
+from .kinematics import DIRECTIONS, GROUND, INERTIA_FIELDS, point_displacement, point_jacobian_at, relative_jacobian
 
 __all__ = ["Term", "ConstraintRow", "Element", "BodyInertia", "SpringDamper", "RigidJoint", "LinearConstraint",
            "MATRICES", "body_coordinates", "field_value"]
@@ -102,6 +102,17 @@ def body_coordinates(body, index: Mapping[str, int]) -> np.ndarray:
     return np.array([index[f"{body.name}.{d}"] for d in body.dofs], dtype=int)
 
 
+def _identity(size: int) -> np.ndarray:
+    out = np.eye(size)
+    out.setflags(write=False)
+    return out
+
+
+#: The blocks of the inertia terms: identities of every size a field's coordinates can have (a
+#: body has at most one coordinate per entry of INERTIA_FIELDS), shared by the terms, read-only.
+_IDENTITIES = tuple(_identity(size) for size in range(len(INERTIA_FIELDS) + 1))
+
+
 class Element(ABC):
     """The law of one element, bound to the coordinates it acts on.
 
@@ -149,8 +160,11 @@ class BodyInertia(Element):
             by_field.setdefault(INERTIA_FIELDS[dof], []).append(k)
         out = []
         for name, local in by_field.items():
-            idx = self.index[local]
-            out.append(Term("mass", self.key, (name,), field_value(name), idx, np.eye(len(local))))
+            first, size = local[0], len(local)
+            # consecutive coordinates (the usual dof orders): a view of the body's index, else a copy
+            idx = self.index[first:first + size] if local[-1] - first + 1 == size else self.index[local]
+            block = _IDENTITIES[size] if size < len(_IDENTITIES) else np.eye(size)
+            out.append(Term("mass", self.key, (name,), field_value(name), idx, block))
         return out
 
     def kinetic_energy(self, qd: np.ndarray) -> float:
@@ -166,11 +180,11 @@ class _Connection(Element):
         self.connection, self.key = connection, connection.key
         if geometry is None:
             ends = [None if b == GROUND else bodies[b] for b in connection.between]
-            idx = [body_coordinates(b, index) for b in ends]
+            coords = [index[f"{b.name}.{d}"] for b in ends if b is not None for d in b.dofs]
             # D: the linearized relative displacement (x, y, yaw) of the first point minus the second
-            parts = [point_jacobian(b.dofs, p) if b is not None else np.zeros((3, 0))
-                     for b, p in zip(ends, connection.at)]
-            geometry = (ends, idx[0].size, np.concatenate(idx), np.concatenate([parts[0], -parts[1]], axis=1))
+            jacobian = relative_jacobian(*(None if b is None else (b.dofs, p) for b, p in zip(ends, connection.at)))
+            split = 0 if ends[0] is None else len(ends[0].dofs)
+            geometry = (ends, split, np.array(coords, dtype=int), jacobian)
         self.geometry = geometry
         self.ends, self.split, self.index, self.jacobian = geometry
 
@@ -201,16 +215,17 @@ class SpringDamper(_Connection):
         for k, direction in enumerate(DIRECTIONS):
             if direction in c.rigid:
                 continue
-            row = self.jacobian[k]
             block = None
             for table, matrix in ((c.stiffness, "stiffness"), (c.damping, "damping")):
                 if direction in table:
-                    if block is None:
+                    if block is None:      # the row's non-zero entries, and their outer product
+                        row = self.jacobian[k]
                         nz = row.nonzero()[0]
                         on = row[nz]
                         block = on[:, None] * on[None, :]           # np.outer(on, on)
+                        at = self.index[nz]
                     name = f"{matrix}.{direction}"
-                    out.append(Term(matrix, self.key, (name,), field_value(name), self.index[nz], block))
+                    out.append(Term(matrix, self.key, (name,), field_value(name), at, block))
         return out
 
     def forces(self, q, qd, speed):
