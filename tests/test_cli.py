@@ -141,7 +141,7 @@ def test_verify_auto_scales_with_the_search(cli):
     assert VERIFY_PER_ANALYSIS <= 2.5       # an eigenvalue-only dgeev costs 0.4 to 0.6 of the search's
     assert code == 0 and doc["verification_speeds"] == max(VERIFY_MIN, min(VERIFY_MAX, round(VERIFY_PER_ANALYSIS
                                                                                              * search)))
-    assert doc["verification_speeds"] > 8     # cooperrider's search takes enough analyses to scale
+    assert doc["verification_speeds"] > VERIFY_MIN     # cooperrider's search takes enough analyses to scale
     code, out, _ = cli("critical-speed", "cooperrider", "--verify", "0", "--format", "json")
     assert json.loads(out)["verification_speeds"] == 0
     code, _, err = cli("critical-speed", "cooperrider", "--verify", "many")

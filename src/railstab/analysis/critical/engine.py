@@ -70,10 +70,10 @@ VERIFY_ROUNDS = 8
 #: State matrices (with eigenvectors) formed at a time, bytes: memory stays bounded for large models.
 CHUNK_BYTES = 64e6
 #: ``verify="auto"``: this many eigenvalue-only checks per eigen-analysis the search spent (an
-#: eigenvalue-only dgeev costs 0.4 to 0.6 of one with both eigenvectors, more the larger the model:
-#: 0.6 at 1470 states, docs/performance.md), so the check costs less than the search itself; at
-#: least :data:`VERIFY_MIN`, at most :data:`VERIFY_MAX`.
-VERIFY_PER_ANALYSIS = 2.0
+#: eigenvalue-only dgeev costs 0.4 to 0.7 of one with both eigenvectors, more the larger the model,
+#: docs/performance.md), so the check costs less than the search itself; at least
+#: :data:`VERIFY_MIN`, at most :data:`VERIFY_MAX`.
+VERIFY_PER_ANALYSIS = 1.0
 VERIFY_MIN, VERIFY_MAX = 8, 200
 
 

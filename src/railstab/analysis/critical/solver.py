@@ -206,7 +206,7 @@ def critical_speed(model: Model | str, vmin, vmax, tol: float = 1e-6,
         Also check max Re p on this many speeds (geometric grid, eigenvalues only) below the
         result, and restart from any instability found there: a guard against windows of
         instability too narrow or shallow for the Hermite dip test (they are rare).  ``"auto"``
-        (the command line's default) takes 2 speeds per eigen-analysis of the search (8 to
+        (the command line's default) takes a speed per eigen-analysis of the search (8 to
         200), so the check costs less than the search, whatever the model's size (``docs/performance.md``).  Counted in
         ``evaluations``.
 
