@@ -69,3 +69,17 @@ def test_a_parameters_section_names_every_parameter(name, obj):
     undocumented = [n for n, p in params.items() if n != "self" and not n.startswith("_")
                     and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD) and n not in documented]
     assert not undocumented, f"{name} has a Parameters section without {undocumented}"
+
+
+def test_the_docs_the_code_cites_exist():
+    from pathlib import Path
+
+    root = Path(__file__).parents[1]
+    cited = set()
+    for path in (root / "src" / "railstab").rglob("*.py"):
+        text = path.read_text()
+        assert "CONTRACT.md" not in text, f"{path.name} cites CONTRACT.md, which is not part of the project"
+        cited |= set(re.findall(r"docs/[\w./-]+\.md", text))
+    assert cited, "no docstring cites the project's docs"
+    missing = sorted(c for c in cited if not (root / c).is_file())
+    assert not missing, f"cited but missing: {missing}"
