@@ -133,16 +133,24 @@ def _positive(res, value, dim, source, key, what) -> float:
     return v
 
 
-def _dofs(entry, allowed, source, where) -> tuple[str, ...]:
-    dofs = entry.get("dofs", list(allowed))
-    if not isinstance(dofs, list) or not all(isinstance(d, str) for d in dofs):
-        raise ModelError(f"expected a list of degrees of freedom from {list(allowed)}", source, f"{where}.dofs")
-    for d in dofs:
+def _names_from(entry, key, allowed, kind, kinds, source, where, default=()) -> tuple[str, ...]:
+    """A list of distinct names of ``allowed`` (degrees of freedom, directions) under ``key``, in
+    the canonical order of ``allowed``."""
+    names = entry.get(key, list(default))
+    if not isinstance(names, list) or not all(isinstance(d, str) for d in names):
+        raise ModelError(f"expected a list of {kinds} from {list(allowed)}", source, f"{where}.{key}")
+    for d in names:
         if d not in allowed:
-            raise ModelError(f"unknown degree of freedom {d!r}{suggest(d, allowed)}", source, f"{where}.dofs")
-    if len(set(dofs)) != len(dofs):
-        raise ModelError("a degree of freedom is listed twice", source, f"{where}.dofs")
-    return tuple(d for d in allowed if d in dofs)  # canonical order x, y, spin, yaw
+            raise ModelError(f"unknown {kind} {d!r}{suggest(d, allowed)}", source, f"{where}.{key}")
+    if len(set(names)) != len(names):
+        raise ModelError(f"a {kind} is listed twice", source, f"{where}.{key}")
+    return tuple(d for d in allowed if d in names)
+
+
+def _dofs(entry, allowed, source, where) -> tuple[str, ...]:
+    """The ``dofs`` of a body or wheelset (default: all of ``allowed``), in the order x, y, spin, yaw."""
+    return _names_from(entry, "dofs", allowed, "degree of freedom", "degrees of freedom", source, where,
+                       default=allowed)
 
 
 def validate_body(entry, res, source, where) -> Body:
@@ -332,21 +340,14 @@ def validate_connection(entry, res, bodies: Mapping[str, Body], source, where) -
         for d, v in table.items():
             if v < 0:
                 raise ModelError(f"a {what} must not be negative, got {v:g}", source, f"{where}.{what}.{d}")
-    rigid = entry.get("rigid", [])
-    if not isinstance(rigid, list) or not all(isinstance(d, str) for d in rigid):
-        raise ModelError(f"expected a list of directions from {list(DIRECTIONS)}", source, f"{where}.rigid")
-    for d in rigid:
-        if d not in DIRECTIONS:
-            raise ModelError(f"unknown direction {d!r}{suggest(d, DIRECTIONS)}", source, f"{where}.rigid")
-    if len(set(rigid)) != len(rigid):
-        raise ModelError("a direction is listed twice", source, f"{where}.rigid")
+    rigid = _names_from(entry, "rigid", DIRECTIONS, "direction", "directions", source, where)
     # a rigid direction must involve a degree of freedom of one of the two bodies
     for d in rigid:
         if not any(involves(bodies[b].dofs, point, d) for b, point in zip(between, pts) if b != GROUND):
             raise ModelError(f"rigid direction {d!r} names no degree of freedom of {between[0]!r} or "
                              f"{between[1]!r}", source, f"{where}.rigid")
     return Connection(name=name, between=(between[0], between[1]), at=pts, stiffness=stiff, damping=damp,
-                      rigid=tuple(d for d in DIRECTIONS if d in rigid))
+                      rigid=rigid)
 
 
 def validate_constraint(entry, res, coords: list[str], source, where) -> Constraint:
