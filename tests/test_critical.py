@@ -262,3 +262,21 @@ def test_a_solver_from_a_formulation_equals_the_solver_of_the_model():
     assert other.critical.label == own.critical.label
     with pytest.raises(RequestError, match="not made from this model"):
         CriticalSpeedSolver.from_formulation(load_model("paper-18-100", variant="SAJ"), made.formulation)
+
+
+@pytest.mark.parametrize("name, variant, lo, hi", [("cooperrider", None, 10.0, 100.0),
+                                                    ("paper-18-100", "SAJ", 1.0, 100.0)])
+def test_the_searchs_derivative_at_the_crossing_equals_finite_differences(name, variant, lo, hi):
+    # the search forms dp/dV from the family's products on the block where dA/dV is not zero;
+    # here: central differences of the crossing eigenvalue of the full (projector) system
+    model = load_model(name, variant=variant)
+    c = critical_speed(model, lo, hi).critical
+    form = formulate(assemble(model), "projector")
+    h = 1e-4 * c.speed
+    ends = []
+    for v in (c.speed - h, c.speed + h):
+        w = np.linalg.eigvals(form.state_matrix(v))
+        ends.append(w[np.argmin(abs(w - c.eigenvalue))])
+    fd = (ends[1] - ends[0]) / (2 * h)
+    assert c.derivative == pytest.approx(fd, rel=1e-5)
+    assert c.derivative.real > 0        # destabilising

@@ -145,14 +145,28 @@ def eigenvector_rows(wi: np.ndarray, rows: np.ndarray, columns: np.ndarray) -> n
     return flat.take(at, axis=0) + 1j * im
 
 
-def eigenvalue_derivative_rows(derivative: np.ndarray, vr_rows: np.ndarray, vl_rows: np.ndarray) -> np.ndarray:
+def eigenvalue_derivative_rows(derivative, vr_rows: np.ndarray, vl_rows: np.ndarray, products=None) -> np.ndarray:
     """dp/dV = w^H A'(V) v / (w^H v) of eigenvectors given as rows (K, m, S), 1/s per m/s.
 
     Products are taken per matrix and sums along contiguous rows, so each system's derivatives
-    are the same whatever the stack it is in."""
-    x = vr_rows @ derivative.transpose(0, 2, 1)          # row j: (A' v_j)^T
+    are the same whatever the stack it is in; inf or NaN where w^H v = 0.
+
+    Parameters
+    ----------
+    derivative : ndarray (K, S, S) or None
+        A'(V) = dA/dV of each system (None when ``products`` is given).
+    vr_rows, vl_rows : ndarray (K, m, S)
+        Right and left eigenvectors, one per row.
+    products : callable, optional
+        ``products(w_conj, vr_rows)``: the numerators w^H A'(V) v (K, m) from the conjugated left
+        rows, for a family that forms them more cheaply than from A'(V)
+        (:meth:`railstab.linear.formulation.InverseSpeedFamily.derivative_products`).
+    """
     wc = vl_rows.conj()
-    num = (wc * x).sum(axis=-1)
+    if products is not None:
+        num = products(wc, vr_rows)
+    else:
+        num = (wc * (vr_rows @ derivative.transpose(0, 2, 1))).sum(axis=-1)      # row j: (A' v_j)^T
     den = (wc * vr_rows).sum(axis=-1)
     with np.errstate(divide="ignore", invalid="ignore"):
         return num / den

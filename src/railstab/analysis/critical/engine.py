@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...linear.eigen import eig_real_stack, eigenvector_rows, eigvals_stack
+from ...linear.eigen import eig_real_stack, eigenvalue_derivative_rows, eigenvector_rows, eigvals_stack
 from ...linear.stability import MAX_EIGENVALUE, cluster_mask, is_hopf, is_neutral, macs, margins, neutral_band
 from .kernels import hermite_bracket_root, hermite_interior_max, pair_modes, scan_speeds
 
@@ -272,7 +272,7 @@ class _Engine:
         ev = re + 1j * im
         both = eigenvector_rows(im, vectors, cols)
         vr_rows, vl_rows = both[:, 0], both[:, 1]
-        d = eigenvalue_derivative_rows(fam, speed, idx, vr_rows, vl_rows)
+        d = _family_derivatives(fam, speed, idx, vr_rows, vl_rows)
         g = margins(ev)
         if padded:
             g[np.arange(m) >= counts[:, None]] = -np.inf
@@ -299,16 +299,14 @@ class _Engine:
         return g.max(axis=1, initial=-np.inf)
 
 
-def eigenvalue_derivative_rows(family, speed, idx, vr_rows, vl_rows) -> np.ndarray:
-    """dp/dV = w^H A'(V) v / (w^H v) of eigenvectors given as rows (K, m, S), from the family's
-    products where it offers them (sums along contiguous rows: the same for a system alone or in
-    a stack); inf or NaN where w^H v = 0 (the search runs with those floating-point warnings off)."""
-    wc = vl_rows.conj()
-    if hasattr(family, "derivative_products"):
-        num = family.derivative_products(wc, vr_rows, speed, idx)
-    else:
-        num = (wc * (vr_rows @ family.derivatives(speed, idx).transpose(0, 2, 1))).sum(axis=-1)
-    return num / (wc * vr_rows).sum(axis=-1)
+def _family_derivatives(family, speed, idx, vr_rows, vl_rows) -> np.ndarray:
+    """dp/dV (:func:`~railstab.linear.eigen.eigenvalue_derivative_rows`) of the systems ``idx`` at
+    ``speed``, from the family's products where it offers them, else from its dA/dV."""
+    products = getattr(family, "derivative_products", None)
+    if products is not None:
+        return eigenvalue_derivative_rows(None, vr_rows, vl_rows,
+                                          products=lambda wc, vr: products(wc, vr, speed, idx))
+    return eigenvalue_derivative_rows(family.derivatives(speed, idx), vr_rows, vl_rows)
 
 
 def _crossing(s: _Sample, k: int, speed: float, step: float, direction: str = "destabilising") -> Found:
