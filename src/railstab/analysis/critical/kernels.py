@@ -31,7 +31,8 @@ def scan_speeds(vmin: float, vmax: float, ratio: float = 2.0) -> np.ndarray:
 
 def hermite_coefficients(v0, v1, r0, r1, d0, d1):
     """Coefficients (c0, c1, c2, c3) of the cubic Hermite interpolant r(t) = c0 + c1 t + c2 t^2 + c3 t^3,
-    t = (v - v0) / (v1 - v0) in [0, 1], of the values r0, r1 and derivatives d0, d1 (per m/s) at v0, v1."""
+    t = (v - v0) / (v1 - v0) in [0, 1], of the values r0, r1 and derivatives d0, d1 (per m/s) at v0, v1
+    (arrays or floats: arithmetic only)."""
     h = v1 - v0
     m0, m1 = d0 * h, d1 * h
     c2 = 3.0 * (r1 - r0) - 2.0 * m0 - m1
@@ -88,13 +89,9 @@ def hermite_bracket_root(v0, v1, r0, r1, d0, d1, tol: float = 1e-15):
 
 
 def _bracket_root(v0: float, v1: float, r0: float, r1: float, d0: float, d1: float, tol: float) -> float:
-    """:func:`hermite_bracket_root` of one entry, in t (:func:`hermite_coefficients` and the start
-    clip(secant, 0, 1) written out for floats)."""
-    h = v1 - v0
-    m0, m1 = d0 * h, d1 * h
-    c0, c1 = r0, m0
-    c2 = 3.0 * (r1 - r0) - 2.0 * m0 - m1
-    c3 = 2.0 * (r0 - r1) + m0 + m1
+    """:func:`hermite_bracket_root` of one entry, in t (the start clip(secant, 0, 1) written out for
+    floats)."""
+    c0, c1, c2, c3 = hermite_coefficients(v0, v1, r0, r1, d0, d1)      # plain arithmetic: floats too
     t = r0 / (r0 - r1) if r1 != r0 else 0.5
     t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
     lo, hi = 0.0, 1.0
