@@ -17,7 +17,8 @@ from functools import lru_cache
 
 from .errors import ModelError
 
-__all__ = ["DIMENSIONS", "to_si", "parse_quantity", "parse_number", "parse_speed", "parse_range", "UNITS"]
+__all__ = ["DIMENSIONS", "to_si", "parse_quantity", "parse_value", "parse_number", "parse_request_value",
+           "parse_speed", "parse_range", "describe", "dimension_words", "UNITS"]
 
 # name -> (dimensionality as {base: exponent}, SI unit shown in messages)
 DIMENSIONS: dict[str, tuple[dict[str, int], str]] = {
@@ -73,6 +74,10 @@ def _grammar(text: str):
     m = _NUMBER.match(text)
     if not m:
         raise ValueError("expected a number first")
+    digits = m.group(1).lstrip("+-")
+    if len(digits) > 1 and digits[0] == "0" and digits[1].isdigit():
+        raise ValueError(f"a leading zero in {m.group(1)!r}: write {m.group(1).lstrip('+-').lstrip('0') or '0'} "
+                         "or use a decimal point (0.22), nothing is read as octal or grouped")
     value = float(m.group(1))
     rest = text[m.end():].strip()
     factors: list[tuple[str, int]] = []
@@ -81,7 +86,7 @@ def _grammar(text: str):
         f = _FACTOR.match(rest)
         if not f:
             hint = ""
-            if re.match(r"[\d,.]", rest):
+            if re.match(r"[\d,._']", rest):
                 hint = "; write one number: no digit grouping and a decimal point, not a comma (e.g. 3646000 or 3.646e6)"
             raise ValueError(f"cannot read {rest!r} after the number {m.group(1)}{hint}")
         power = int(f.group(2)) if f.group(2) else 1
@@ -133,7 +138,6 @@ def _pint_unit(symbol: str):
     return float(q.magnitude), {str(k): int(v) for k, v in q.dimensionality.items()}
 
 
-@lru_cache(maxsize=4096)
 def parse_quantity(text: str) -> tuple[float, tuple[tuple[str, int], ...]]:
     """Parse ``text`` by the strict grammar of this module; return (SI magnitude, dimensionality).
 
@@ -142,7 +146,25 @@ def parse_quantity(text: str) -> tuple[float, tuple[tuple[str, int], ...]]:
     ValueError
         If the text is not one number followed by a known unit expression.
     """
+    value, dims = parse_value(text)
+    return value, (dims or ())
+
+
+@lru_cache(maxsize=4096)
+def parse_value(text: str) -> tuple[float, tuple[tuple[str, int], ...] | None]:
+    """Parse ``text`` by the strict grammar of this module: (SI magnitude, dimensionality), the
+    dimensionality None for a bare number (taken as SI wherever it is used).
+
+    Raises
+    ------
+    ValueError
+        If the text is not one finite number, optionally followed by a known unit expression.
+    """
     value, factors = _grammar(text)
+    if not math.isfinite(value):
+        raise ValueError("a number too large")
+    if not factors:
+        return value, None
     dims: dict[str, int] = {}
     for symbol, power in factors:
         unit = _unit(symbol) or _pint_unit(symbol)
@@ -157,10 +179,18 @@ def parse_quantity(text: str) -> tuple[float, tuple[tuple[str, int], ...]]:
     return float(value), tuple(sorted((k, v) for k, v in dims.items() if v))
 
 
+def describe(dimension: str) -> str:
+    """``dimension`` (a key of :data:`DIMENSIONS`) in words with its SI unit: "an angular stiffness (N*m/rad)"."""
+    if dimension == "dimensionless":
+        return "a number (dimensionless)"
+    words = dimension.replace("_", " ")
+    return f"{'an' if words[0] in 'aeiou' else 'a'} {words} ({DIMENSIONS[dimension][1]})"
+
+
 def _dimension_name(dims: dict) -> str:
     for name, (d, unit) in DIMENSIONS.items():
         if d == dims:
-            return "a number (dimensionless)" if name == "dimensionless" else f"a {name.replace('_', ' ')} ({unit})"
+            return describe(name)
     parts = [f"{k.strip('[]')}^{v}" if v != 1 else k.strip("[]") for k, v in sorted(dims.items())]
     return "of dimension " + " ".join(parts)
 
@@ -188,20 +218,15 @@ def to_si(value, dimension: str, *, source: str | None = None, key: str | None =
         If the value is not a finite number of the expected dimension.
     """
     expected, unit = DIMENSIONS[dimension]
-    what = "a number (dimensionless)" if dimension == "dimensionless" else f"a {dimension.replace('_', ' ')} ({unit})"
+    what = describe(dimension)
     if isinstance(value, bool) or not isinstance(value, (int, float, str)):
         raise ModelError(f"expected {what}, got {value!r}", source, key)
     if isinstance(value, str):
         try:
-            value = float(value)  # a bare number is SI
-        except ValueError:
-            pass
-    if isinstance(value, str):
-        try:
-            mag, dims = parse_quantity(value.strip())
+            mag, dims = parse_value(value.strip())
         except ValueError as exc:
             raise ModelError(f"expected {what}, got {value!r} ({exc})", source, key) from None
-        if dict(dims) != expected:
+        if dims is not None and dict(dims) != expected:    # a bare number is SI
             raise ModelError(f"expected {what}, got {value!r}, {_dimension_name(dict(dims))}", source, key)
         value = mag
     try:
@@ -215,8 +240,20 @@ def to_si(value, dimension: str, *, source: str | None = None, key: str | None =
 
 
 def parse_number(value, what: str, dimension: str | None = None) -> float:
-    """A request's number: a float, or a string with units (converted to SI; with ``dimension``,
-    checked to have it).
+    """A request's number: a float, or a string by the strict grammar (converted to SI; with
+    ``dimension``, checked to have it).
+
+    Raises
+    ------
+    RequestError
+        Naming ``what`` (the option or argument) and what was expected.
+    """
+    return parse_request_value(value, what, dimension)[0]
+
+
+def parse_request_value(value, what: str, dimension: str | None = None):
+    """(SI magnitude, dimensionality or None for a bare number) of a request's number
+    (:func:`parse_number`), so that callers can check that two ends of a range agree.
 
     Raises
     ------
@@ -226,20 +263,25 @@ def parse_number(value, what: str, dimension: str | None = None) -> float:
     from .errors import RequestError
 
     if isinstance(value, str):
-        try:
-            return to_si(value.strip(), dimension or "dimensionless") if dimension else float(value)
-        except ValueError:
+        if dimension:
             try:
-                mag, _ = parse_quantity(value.strip())
-            except ValueError as exc:
-                raise RequestError(f"{what}: expected a number (SI) or a number with units, got {value!r} "
-                                   f"({exc})") from None
-            return mag
-        except ModelError as exc:
-            raise RequestError(f"{what}: {exc.message}") from None
+                v = to_si(value.strip(), dimension)
+            except ModelError as exc:
+                raise RequestError(f"{what}: {exc.message}") from None
+            return v, (None if parse_value(value.strip())[1] is None else DIMENSIONS[dimension][0])
+        try:
+            return parse_value(value.strip())
+        except ValueError as exc:
+            raise RequestError(f"{what}: expected a number (SI) or a number with units, got {value!r} "
+                               f"({exc})") from None
     if isinstance(value, bool) or not isinstance(value, (int, float)) and not hasattr(value, "__float__"):
         raise RequestError(f"{what}: expected a number, got {value!r}")
-    return float(value)
+    return float(value), None
+
+
+def dimension_words(dims) -> str:
+    """A dimensionality (as :func:`parse_value` gives it) in words: "a stiffness (N/m)"."""
+    return _dimension_name(dict(dims or ()))
 
 
 def parse_speed(value, what: str = "speed") -> float:

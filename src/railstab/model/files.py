@@ -8,6 +8,7 @@ so they are checked exactly like the file itself.
 from __future__ import annotations
 
 import fnmatch
+import stat
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -17,11 +18,15 @@ from ..errors import ModelError
 from .checks import check_keys, suggest
 
 __all__ = ["bundled_models", "bundled_names", "read_source", "parse_override", "apply_override", "apply_variant", "copy_tree",
-           "TOP_KEYS", "LISTS"]
+           "TOP_KEYS", "LISTS", "check_depth", "MAX_DEPTH"]
 
 TOP_KEYS = ("model", "parameters", "bodies", "wheelsets", "connections", "constraints", "variants")
 _VARIANT_KEYS = ("description", "set")
 LISTS = ("bodies", "wheelsets", "connections", "constraints")
+#: Deepest nesting of tables and arrays a model may have (the model format needs about 6).
+MAX_DEPTH = 20
+#: Largest model file read (a 32-car train is about 100 kB).
+MAX_FILE_BYTES = 16 * 10**6
 
 
 def _bundled_dir():
@@ -64,15 +69,47 @@ def read_source(source: str | Path) -> tuple[dict, str]:
             str(source),
         )
     try:
+        info = path.stat()
+    except FileNotFoundError:
+        raise ModelError("no such file", str(source)) from None
+    except OSError as exc:
+        raise ModelError(f"cannot be read: {exc}", str(source)) from None
+    if not stat.S_ISREG(info.st_mode):     # a FIFO or a device would block or never end
+        kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file (a FIFO, a device or a socket)"
+        raise ModelError(f"expected a model file (TOML), but this is {kind}", str(source))
+    if info.st_size > MAX_FILE_BYTES:
+        raise ModelError(f"a model file of {info.st_size / 1e6:.0f} MB: at most {MAX_FILE_BYTES // 10**6} MB "
+                         "are read", str(source))
+    try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ModelError("no such file", str(source)) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ModelError(f"cannot be read: {exc}", str(source)) from None
     try:
-        return tomllib.loads(text), str(source)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(f"malformed TOML: {exc}", str(source)) from None
+    except RecursionError:
+        raise ModelError(f"tables or arrays nested too deeply (at most {MAX_DEPTH} levels)", str(source)) from None
+    check_depth(data, str(source))
+    return data, str(source)
+
+
+def check_depth(data, source: str) -> None:
+    """Refuse data nested deeper than :data:`MAX_DEPTH` (checked by a loop, before any recursion)."""
+    level = [data]
+    for depth in range(MAX_DEPTH + 1):
+        nxt = []
+        for node in level:
+            if isinstance(node, dict):
+                nxt.extend(node.values())
+            elif isinstance(node, list):
+                nxt.extend(node)
+        if not nxt:
+            return
+        level = nxt
+    raise ModelError(f"tables or arrays nested too deeply (at most {MAX_DEPTH} levels)", source)
 
 
 def parse_override(text: str) -> tuple[str, Any]:
@@ -89,6 +126,9 @@ def parse_override(text: str) -> tuple[str, Any]:
         parsed = tomllib.loads(f"v = {value}")["v"]
     except tomllib.TOMLDecodeError:
         parsed = value
+    except RecursionError:
+        raise ModelError(f"{name}: a value nested too deeply (at most {MAX_DEPTH} levels)", "--set") from None
+    check_depth(parsed, f"--set {name}")
     return name, parsed
 
 

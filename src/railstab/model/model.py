@@ -21,8 +21,8 @@ from ..errors import ModelError, RailstabWarning
 from ..mechanics.elements import Body, Vehicle
 from ..mechanics.kinematics import GROUND
 from .checks import check_keys
-from .files import LISTS, TOP_KEYS, apply_override, apply_variant, copy_tree, read_source
-from .schema import (MODEL_KEYS, NAME_RE, Resolver, check_parameter_chain, validate_body, validate_connection,
+from .files import LISTS, TOP_KEYS, apply_override, apply_variant, check_depth, copy_tree, read_source
+from .schema import (MODEL_KEYS, NAME_RE, Resolver, validate_body, validate_connection,
                      validate_constraint, validate_wheelset)
 
 __all__ = ["Model", "load_model", "model_from_dict"]
@@ -123,6 +123,8 @@ def model_from_dict(raw: Mapping, source: str = "<model>", variant: str | None =
     """
     # the file as read is kept in the model (for with_overrides); a model's own raw is never
     # changed, so rebuilding from it needs no second copy
+    if not _pristine:
+        check_depth(raw, source)
     original = raw if _pristine else copy_tree(dict(raw))
     data = copy_tree(dict(raw))
     check_keys(data, TOP_KEYS, source, "")
@@ -144,19 +146,23 @@ def model_from_dict(raw: Mapping, source: str = "<model>", variant: str | None =
         variant = None
     for path, value in overrides:
         origins += [(key, f"--set {path}") for key in apply_override(data, path, value, "--set")]
+    references: dict = {}
     try:
-        model = _validate(data, original, source, variant, origins)
+        model = _validate(data, original, source, variant, origins, references)
         model.overrides = list(overrides)
         return model
     except ModelError as exc:
         if exc.key and exc.source == source:
+            # the override or variant that set the key, or a parameter the key's value went through
+            through = {f"parameters.{name}" for name, _ in references.get(exc.key, [])}
             for key, origin in reversed(origins):
-                if exc.key == key or exc.key.startswith((key + ".", key + "[")):
-                    raise ModelError(exc.message, f"{origin} (in {source})", exc.key) from None
+                if exc.key == key or exc.key.startswith((key + ".", key + "[")) or key in through:
+                    via = f" (through {key})" if key in through and exc.key != key else ""
+                    raise ModelError(exc.message + via, f"{origin} (in {source})", exc.key) from None
         raise
 
 
-def _validate(data: dict, original: dict, source: str, variant: str | None, origins) -> Model:
+def _validate(data: dict, original: dict, source: str, variant: str | None, origins, references: dict) -> Model:
     """Validation proper of a raw model with its variant and overrides applied."""
 
     meta = data.get("model", {})
@@ -166,10 +172,10 @@ def _validate(data: dict, original: dict, source: str, variant: str | None, orig
         if not NAME_RE.match(k):
             raise ModelError(f"parameter name {k!r} may use letters, digits, '_', '-' and '+' only",
                              source, f"parameters.{k}")
-    res = Resolver(params, source)
-    # resolve each parameter once so that cycles and bad values are reported even if unused
+    res = Resolver(params, source, references)
+    # every parameter is checked, used or not: cycles and values that are not quantities are errors
     for k in params:
-        check_parameter_chain(params, k, source)
+        res.check_parameter(k)
 
     bodies: list[Body] = []
     for i, e in enumerate(data.get("bodies", [])):

@@ -21,11 +21,11 @@ from ..errors import ModelError
 from ..mechanics.contact.creep import hertz_contact, kalker_coefficients, shear_modulus
 from ..mechanics.elements import Body, Connection, Constraint, Wheelset
 from ..mechanics.kinematics import BODY_DOFS, DIRECTIONS, GROUND, WHEELSET_DOFS, direction_dimension, involves
-from ..units import to_si
+from ..units import parse_value, to_si
 from .checks import check_keys, suggest
 
 __all__ = ["Resolver", "validate_body", "validate_wheelset", "validate_connection", "validate_constraint",
-           "check_parameter_chain", "NAME_RE", "MODEL_KEYS", "COEFFICIENT_KEYS", "accepts"]
+           "NAME_RE", "MODEL_KEYS", "COEFFICIENT_KEYS", "accepts"]
 
 NAME_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_\-+]*$")
 
@@ -75,36 +75,68 @@ class Resolver:
     Design studies use this to know which fields a parameter sets (:mod:`railstab.parametric`).
     """
 
-    def __init__(self, params: Mapping[str, Any], source: str):
+    def __init__(self, params: Mapping[str, Any], source: str, references: dict | None = None):
         self.params = dict(params)
         self.source = source
-        self.references: dict[str, list[tuple[str, float]]] = {}
+        self.references: dict[str, list[tuple[str, float]]] = {} if references is None else references
 
-    def __call__(self, value: Any, dimension: str, key: str, _chain: tuple[str, ...] = (),
-                 _sign: float = 1.0, _field: str | None = None) -> float:
-        field_key = key if _field is None else _field
-        if _field is None:
-            self.references[field_key] = []
-        if isinstance(value, str) and value.strip().startswith("-") and value.strip()[1:].strip() in self.params:
-            # "-s1": minus a parameter
-            return -self(value.strip()[1:].strip(), dimension, key, _chain, -_sign, field_key)
-        if isinstance(value, str) and value.strip() in self.params:
-            name = value.strip()
-            if name in _chain:
-                cycle = " -> ".join(_chain + (name,))
-                raise ModelError(f"parameter refers to itself ({cycle})", self.source, f"parameters.{_chain[0]}")
-            self.references[field_key].append((name, _sign))
-            return self(self.params[name], dimension, f"parameters.{name}", _chain + (name,), _sign, field_key)
-        if isinstance(value, str):
+    def __call__(self, value: Any, dimension: str, key: str) -> float:
+        """``value`` (at ``key``) in SI with the dimension ``dimension``, following parameter names
+        (a loop, not a recursion: chains of any length)."""
+        refs: list[tuple[str, float]] = []
+        self.references[key] = refs
+        leaf, where, sign = self._follow(value, key, refs)
+        try:
+            v = to_si(leaf, dimension, source=self.source, key=where)
+        except ModelError as exc:
+            if isinstance(leaf, str):
+                close = difflib.get_close_matches(leaf.strip().lstrip("-"), list(self.params), n=1, cutoff=0.6)
+                if close and not any(c.isdigit() for c in leaf):
+                    raise ModelError(f"{exc.message}; no parameter is named {leaf.strip()!r} either; "
+                                     f"did you mean {close[0]!r}?", self.source, where) from None
+            raise
+        return -v if sign < 0 else v
+
+    def _follow(self, value: Any, key: str, refs: list | None = None) -> tuple[Any, str, float]:
+        """The value a chain of parameter names ends at, the key it is written at, and the sign
+        the chain gives it (``"-name"`` flips it); the names go to ``refs`` with their signs."""
+        sign, chain, where = 1.0, [], key
+        while isinstance(value, str):
+            text = value.strip()
+            if text.startswith("-") and text[1:].strip() in self.params:   # "-s1": minus a parameter
+                name, flip = text[1:].strip(), -1.0
+            elif text in self.params:
+                name, flip = text, 1.0
+            else:
+                break
+            if name in chain:
+                cycle = " -> ".join(chain + [name])
+                raise ModelError(f"parameter refers to itself ({cycle})", self.source, f"parameters.{chain[0]}")
+            sign *= flip
+            chain.append(name)
+            if refs is not None:
+                refs.append((name, sign))
+            value, where = self.params[name], f"parameters.{name}"
+        return value, where, sign
+
+    def check_parameter(self, name: str) -> None:
+        """Validate a parameter whether or not it is used: a chain of names without a cycle that
+        ends at a number or at a quantity with units (of any dimension: a parameter takes the
+        dimension of the place that uses it)."""
+        leaf, where, _ = self._follow(name, f"parameters.{name}")
+        if isinstance(leaf, bool) or not isinstance(leaf, (int, float, str)):
+            raise ModelError(f"expected a number, a quantity with units or the name of another parameter, "
+                             f"got {leaf!r}", self.source, where)
+        if isinstance(leaf, str):
             try:
-                return to_si(value, dimension, source=self.source, key=key)
-            except ModelError as exc:
-                close = difflib.get_close_matches(value.strip().lstrip("-"), list(self.params), n=1, cutoff=0.6)
-                if close and not any(c.isdigit() for c in value):
-                    raise ModelError(f"{exc.message}; no parameter is named {value.strip()!r} either; "
-                                     f"did you mean {close[0]!r}?", self.source, key) from None
-                raise
-        return to_si(value, dimension, source=self.source, key=key)
+                parse_value(leaf.strip())
+            except ValueError as exc:
+                close = difflib.get_close_matches(leaf.strip().lstrip("-"), list(self.params), n=1, cutoff=0.6)
+                hint = f"; did you mean the parameter {close[0]!r}?" if close and not any(c.isdigit() for c in leaf) else ""
+                raise ModelError(f"expected a number, a quantity with units or the name of another parameter, "
+                                 f"got {leaf!r} ({exc}){hint}", self.source, where) from None
+        elif not math.isfinite(float(leaf)):
+            raise ModelError(f"expected a finite number, got {leaf!r}", self.source, where)
 
 
 def _table(value, source, key) -> dict:
@@ -341,11 +373,22 @@ def validate_connection(entry, res, bodies: Mapping[str, Body], source, where) -
             if v < 0:
                 raise ModelError(f"a {what} must not be negative, got {v:g}", source, f"{where}.{what}.{d}")
     rigid = _names_from(entry, "rigid", DIRECTIONS, "direction", "directions", source, where)
-    # a rigid direction must involve a degree of freedom of one of the two bodies
+
+    def acts(d):
+        return any(involves(bodies[b].dofs, point, d) for b, point in zip(between, pts) if b != GROUND)
+
+    # a rigid direction, or a stiffness or damping that is not zero, must involve a degree of
+    # freedom of one of the two bodies (else it would silently do nothing)
     for d in rigid:
-        if not any(involves(bodies[b].dofs, point, d) for b, point in zip(between, pts) if b != GROUND):
+        if not acts(d):
             raise ModelError(f"rigid direction {d!r} names no degree of freedom of {between[0]!r} or "
                              f"{between[1]!r}", source, f"{where}.rigid")
+    for table, what in ((stiff, "stiffness"), (damp, "damping")):
+        for d, v in table.items():
+            if v != 0 and not acts(d):
+                raise ModelError(f"a {what} in direction {d!r} acts on no degree of freedom of {between[0]!r} or "
+                                 f"{between[1]!r} (it would have no effect); remove it or give the body that "
+                                 "degree of freedom", source, f"{where}.{what}.{d}")
     return Connection(name=name, between=(between[0], between[1]), at=pts, stiffness=stiff, damping=damp,
                       rigid=rigid)
 
@@ -367,13 +410,3 @@ def validate_constraint(entry, res, coords: list[str], source, where) -> Constra
     return Constraint(name=name, terms=out)
 
 
-def check_parameter_chain(params: Mapping[str, Any], start: str, source: str) -> None:
-    chain = [start]
-    v = params[start]
-    while isinstance(v, str) and v.strip() in params:
-        nxt = v.strip()
-        if nxt in chain:
-            raise ModelError(f"parameter refers to itself ({' -> '.join(chain + [nxt])})", source,
-                             f"parameters.{start}")
-        chain.append(nxt)
-        v = params[nxt]

@@ -12,7 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import RequestError
-from ..units import parse_number
+import math
+
+from ..units import dimension_words, parse_request_value
 
 __all__ = ["Axis", "Distribution", "parse_vary", "parse_sample", "grid_points", "sample_points", "saltelli_points"]
 
@@ -64,7 +66,7 @@ def parse_vary(text: str) -> Axis:
     parts = spec.split(":")
     if len(parts) not in (3, 4) or (len(parts) == 4 and parts[3].strip() not in ("log", "lin")):
         raise RequestError(f"--vary {name}: expected START:STOP:N[:log], got {spec!r}")
-    start, stop = parse_number(parts[0], f"--vary {name}"), parse_number(parts[1], f"--vary {name}")
+    start, stop = _ends(parts[0], parts[1], f"--vary {name}")
     try:
         n = int(parts[2])
     except ValueError:
@@ -80,13 +82,22 @@ def parse_vary(text: str) -> Axis:
     return Axis(name, values, _unit_text(parts[0]) or _unit_text(parts[1]))
 
 
+def _ends(first: str, second: str, what: str) -> tuple[float, float]:
+    """The two numbers of a range or a distribution, finite, in SI; written with units, both
+    ends must have the same dimension (a bare number is SI)."""
+    (a, da), (b, db) = parse_request_value(first, what), parse_request_value(second, what)
+    if da is not None and db is not None and da != db:
+        raise RequestError(f"{what}: the two ends have different units: {first.strip()!r} is "
+                           f"{dimension_words(da)}, {second.strip()!r} {dimension_words(db)}")
+    for text, v in ((first, a), (second, b)):
+        if not math.isfinite(v):
+            raise RequestError(f"{what}: expected a finite number, got {text.strip()!r}")
+    return a, b
+
+
 def _unit_text(text: str) -> str | None:
     t = text.strip()
-    try:
-        float(t)
-        return None
-    except ValueError:
-        return t
+    return None if parse_request_value(t, "")[1] is None else t
 
 
 _SAMPLE_RE = re.compile(r"^\s*([^~\s]+)\s*~\s*(uniform|normal|loguniform)\s*\((.*),(.*)\)\s*$")
@@ -99,11 +110,13 @@ def parse_sample(text: str) -> Distribution:
         raise RequestError(f"--sample: expected NAME~uniform(a,b), NAME~normal(mu,sigma) or "
                            f"NAME~loguniform(a,b), got {text!r}")
     name, kind = m.group(1), m.group(2)
-    a, b = parse_number(m.group(3), f"--sample {name}"), parse_number(m.group(4), f"--sample {name}")
+    a, b = _ends(m.group(3), m.group(4), f"--sample {name}")
     if kind in ("uniform", "loguniform") and not a < b:
         raise RequestError(f"--sample {name}: expected a < b, got {a:g}, {b:g}")
     if kind == "loguniform" and not a > 0:
         raise RequestError(f"--sample {name}: loguniform needs a > 0")
+    if not math.isfinite(b - a) or (kind == "loguniform" and not math.isfinite(b / a)):
+        raise RequestError(f"--sample {name}: the range {a:g} to {b:g} is too wide for floating point")
     if kind == "normal" and not b > 0:
         raise RequestError(f"--sample {name}: sigma must be positive, got {b:g}")
     return Distribution(name, kind, a, b, _unit_text(m.group(3)) or _unit_text(m.group(4)))
