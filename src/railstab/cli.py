@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import warnings
 
@@ -31,32 +32,47 @@ _ASCII = str.maketrans({"±": "+-", "γ": "gamma", "θ": "theta", "λ": "lambda"
                         "°": "deg", "′": "'"})
 
 
-class _Transliterated:
-    """A text stream that writes what its encoding cannot show in ASCII words, the rest replaced."""
+#: Control characters (C0 but newline and tab, DEL, C1) shown as escapes: text from a model file or
+#: the command line (a label, a description, a message quoting a value) can never move the cursor,
+#: recolour the terminal or set its title.
+_CONTROLS = {c: f"\\x{c:02x}" for c in [*range(0x00, 0x09), *range(0x0b, 0x20), 0x7f, *range(0x80, 0xa0)]}
 
-    def __init__(self, stream, encoding: str):
+
+class _SafeStream:
+    """A text stream that escapes control characters (:data:`_CONTROLS`) and, where its encoding
+    cannot show the tables' symbols, writes them in ASCII words (the rest replaced)."""
+
+    def __init__(self, stream, encoding: str | None):
         self._stream, self._encoding = stream, encoding
 
     def write(self, text: str) -> int:
-        safe = text.translate(_ASCII).encode(self._encoding, "replace").decode(self._encoding)
+        safe = text.translate(_CONTROLS)
+        if self._encoding is not None:
+            safe = safe.translate(_ASCII).encode(self._encoding, "replace").decode(self._encoding)
         return self._stream.write(safe)
+
+    def write_control(self, text: str) -> int:
+        """Write the program's own control characters (a progress bar's carriage return) as they are."""
+        return self._stream.write(text)
 
     def __getattr__(self, name):            # flush, isatty, fileno, ... of the stream itself
         return getattr(self._stream, name)
 
 
 def _plain_streams() -> dict:
-    """Replace sys.stdout and sys.stderr by transliterating ones where their encoding cannot show the
-    tables' symbols; the replaced ones, to restore."""
+    """Replace sys.stdout and sys.stderr by safe ones (:class:`_SafeStream`), transliterating where
+    their encoding cannot show the tables' symbols; the replaced ones, to restore."""
     old = {}
     for name in ("stdout", "stderr"):
         stream = getattr(sys, name)
         encoding = getattr(stream, "encoding", None) or "ascii"
         try:
             "±γ—".encode(encoding)
+            fallback = None
         except (UnicodeEncodeError, LookupError):
-            old[name] = stream
-            setattr(sys, name, _Transliterated(stream, encoding if _known(encoding) else "ascii"))
+            fallback = encoding if _known(encoding) else "ascii"
+        old[name] = stream
+        setattr(sys, name, _SafeStream(stream, fallback))
     return old
 
 
@@ -220,7 +236,10 @@ def _add_study(sub) -> None:
                          "(default 0; the critical-speed command uses 200)")
     st.add_argument("--output", metavar="FILE", help="write the points as they finish: .csv (appended chunk by "
                     "chunk), or .parquet (written at the end; chunks go to FILE.parquet.partial.csv meanwhile)")
-    st.add_argument("--resume", action="store_true", help="continue an interrupted study in --output")
+    st.add_argument("--resume", action="store_true", help="continue an interrupted study in --output (refused "
+                    "when the model file, settings or points differ; damaged rows are computed again)")
+    st.add_argument("--overwrite", action="store_true", help="replace the results already in --output (without "
+                    "it, and without --resume, an --output that holds results is refused)")
     st.add_argument("--workers", type=int, help="local processes (default: the cores, for large studies)")
     st.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed cluster (tcp://host:port)")
     st.add_argument("--chunk", type=int, default=256, help="points per chunk (default 256)")
@@ -439,6 +458,8 @@ def _cmd_study(args) -> int:
         raise RequestError("give either --vary (a grid) or --sample (random or quasi-random points)")
     if args.resume and not args.output:
         raise RequestError("--resume needs --output")
+    if args.resume and args.overwrite:
+        raise RequestError("--resume keeps the results in --output, --overwrite replaces them: give one")
     if args.chunk < 1:
         raise RequestError("--chunk must be at least 1")
     overrides = [parse_override(s) for s in args.overrides]
@@ -459,7 +480,7 @@ def _cmd_study(args) -> int:
         raise RequestError("--speed is for --quantity damping; the critical speed is searched in --range")
     bar = ProgressBar("study")
     common = dict(variant=args.variant, overrides=overrides, tol=args.tol, verify=args.verify, output=args.output,
-                  resume=args.resume, evaluator=evaluator,
+                  resume=args.resume, overwrite=args.overwrite, evaluator=evaluator,
                   workers=args.workers, scheduler=args.scheduler, chunk=args.chunk, progress=bar)
     try:
         if args.vary:
@@ -598,6 +619,23 @@ def _cmd_none(parser) -> int:
     return EXIT_OK
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that a study stops its workers and releases its output."""
+
+
+def _terminate_as_interrupt():
+    """SIGTERM raises :class:`Terminated` in the main thread (the previous handler, to restore)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        raise Terminated()
+
+    return signal.signal(signal.SIGTERM, handler)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``railstab`` console script; returns the exit status."""
     parser = _parser()
@@ -612,6 +650,7 @@ def main(argv: list[str] | None = None) -> int:
 
     warnings.showwarning = show
     restore = _plain_streams()
+    previous_term = _terminate_as_interrupt()
     try:
         if args.command is None:
             return _cmd_none(parser)
@@ -624,8 +663,11 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(str(exc))
     except BrokenPipeError:  # e.g. piped into head
         return EXIT_OK
+    except Terminated:
+        print("railstab: terminated (what was written is kept)", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
-        print("railstab: interrupted", file=sys.stderr)
+        print("railstab: interrupted (what was written is kept)", file=sys.stderr)
         return 130
     except Exception as exc:  # noqa: BLE001 - last resort: exit 1, traceback on request
         if os.environ.get("RAILSTAB_DEBUG"):
@@ -636,6 +678,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         for name, stream in restore.items():
             setattr(sys, name, stream)
+        if previous_term is not None:
+            signal.signal(signal.SIGTERM, previous_term)
 
 
 if __name__ == "__main__":  # pragma: no cover

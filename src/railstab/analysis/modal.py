@@ -163,8 +163,28 @@ class ModalAnalysis:
         return self.verdict == "stable"
 
     def shape(self, j: int) -> dict[str, complex]:
-        """Mode shape of mode ``j`` (1-based) as {coordinate: complex amplitude}."""
-        return dict(zip(self.coordinates, self.modes[j - 1].shape))
+        """Mode shape of mode ``j`` (1-based, as in the tables) as {coordinate: complex amplitude}.
+
+        Raises
+        ------
+        RequestError
+            When ``j`` is not an integer from 1 to the number of modes.
+        """
+        return dict(zip(self.coordinates, self.mode(j).shape))
+
+    def mode(self, j: int):
+        """Mode ``j`` (1-based, as in the tables).
+
+        Raises
+        ------
+        RequestError
+            When ``j`` is not an integer from 1 to the number of modes (0 and negative indices are
+            refused, never counted from the end).
+        """
+        if isinstance(j, bool) or not isinstance(j, (int, np.integer)) or not 1 <= j <= len(self.modes):
+            raise RequestError(f"mode index: expected an integer from 1 to {len(self.modes)} (1-based, as in the "
+                               f"table), got {j!r}")
+        return self.modes[int(j) - 1]
 
     def counts(self) -> dict[str, int]:
         out = {"physical": 0, "zero": 0, "spurious": 0}

@@ -29,6 +29,7 @@ from ..linear.formulation import formulate
 from ..linear.stability import REAL_TOL, cluster_mask, is_neutral, macs
 from ..mechanics.assembly import assemble
 from ..model import Model, load_model
+from ..resources import check_memory
 from .labels import coordinate_scales, mode_labels
 
 __all__ = ["Sweep", "sweep", "track"]
@@ -300,8 +301,11 @@ def sweep(model: Model | str, speeds, method: str = "nullspace", variant: str | 
     if np.any(np.diff(v) <= 0):
         raise RequestError("the speeds of a sweep must increase")
     form = formulate(assemble(model), method, deflated=method == "nullspace")   # no eigenvalue to classify
+    form.require_motion("a sweep", model.source)
     family, cluster = form.family, form.cluster
     n_phys = form.states - cluster
+    per_speed = 3 * 16 * n_phys * (form.matrices.n + 1)      # eigenvalues and shapes, with the copies of tracking
+    check_memory(per_speed * v.size, f"a sweep of {v.size} speeds", per_speed, "speeds")
     evs = np.empty((v.size, n_phys), dtype=complex)
     shapes = np.empty((v.size, form.matrices.n, n_phys), dtype=complex)
     ambiguous = np.zeros(v.size, dtype=bool)

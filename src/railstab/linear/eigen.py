@@ -29,6 +29,8 @@ def _workspace(size: int, vectors: bool) -> int:
     """LAPACK's optimal workspace of ``dgeev`` for a matrix of this size (its own query, as NumPy
     makes): with less, the back-substitution of the eigenvectors runs unblocked, up to 1.5x slower
     from about 200 states on."""
+    if size == 0:
+        return 1
     lwork, info = lapack.dgeev_lwork(size, compute_vl=int(vectors), compute_vr=int(vectors))
     return max(int(lwork) if info == 0 else 0, 4 * size, 1)      # 4 n: the minimum with vectors
 
@@ -103,7 +105,7 @@ def eig_stack(a: np.ndarray, left: bool = True):
     vr = np.empty((k, s, s))
     vl = np.empty((k, s, s)) if left else None
     lwork = _workspace(s, True)
-    for i in range(k):
+    for i in range(k if s else 0):          # a 0 x 0 matrix has no eigenvalues (LAPACK refuses it)
         r, im, lv, rv, info = lapack.dgeev(a[i], compute_vl=int(left), compute_vr=1, lwork=lwork)
         if info != 0:  # pragma: no cover - QR did not converge
             r = im = np.full(s, np.nan)
@@ -122,7 +124,7 @@ def eig_real_stack(a: np.ndarray):
     wr, wi = np.empty((k, s)), np.empty((k, s))
     rows = np.empty((k, 2, s, s))
     lwork = _workspace(s, True)
-    for i in range(k):
+    for i in range(k if s else 0):          # a 0 x 0 matrix has no eigenvalues (LAPACK refuses it)
         r, im, lv, rv, info = lapack.dgeev(a[i], compute_vl=1, compute_vr=1, lwork=lwork)
         if info != 0:  # pragma: no cover - QR did not converge
             r = im = np.full(s, np.nan)
@@ -177,7 +179,7 @@ def eigvals_stack(a: np.ndarray) -> np.ndarray:
     k, s = a.shape[0], a.shape[-1]
     out = np.empty((k, s), dtype=complex)
     lwork = _workspace(s, False)
-    for i in range(k):
+    for i in range(k if s else 0):          # a 0 x 0 matrix has no eigenvalues (LAPACK refuses it)
         wr, wi, _, _, info = lapack.dgeev(a[i], compute_vl=0, compute_vr=0, lwork=lwork)
         out[i] = wr + 1j * wi if info == 0 else np.nan
     return out

@@ -685,6 +685,27 @@ class Formulation:
         return self.spurious + self.physical_zeros
 
     @property
+    def moving_states(self) -> int:
+        """States with motion: those of A less the zero and spurious ones (0 when the constraints
+        fix every coordinate)."""
+        return self.states - self.cluster
+
+    def require_motion(self, what: str, source: str) -> None:
+        """Refuse an analysis ``what`` that needs motion (a search, a sweep) on a system without any.
+
+        Raises
+        ------
+        ModelError
+            Naming ``source``: the constraints leave no degree of freedom with motion.
+        """
+        if self.moving_states <= 0:
+            from ..errors import ModelError
+
+            raise ModelError(f"the constraints leave no degree of freedom with motion ({len(self.matrices.coordinates)} coordinates"
+                             f", rank L = {self.rank}): {what} has nothing to analyse; "
+                             "'railstab modes' or 'railstab check' shows the model", source)
+
+    @property
     def positions(self) -> int:
         """Index where the position states start (= number of velocity states)."""
         return self.family.shape_map.stop if self.deflated else self.states // 2

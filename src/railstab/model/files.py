@@ -17,7 +17,7 @@ from typing import Any
 from ..errors import ModelError
 from .checks import check_keys, suggest
 
-__all__ = ["bundled_models", "bundled_names", "read_source", "parse_override", "apply_override", "apply_variant", "copy_tree",
+__all__ = ["bundled_models", "bundled_names", "read_source", "read_source_text", "parse_source_text", "parse_override", "apply_override", "apply_variant", "copy_tree",
            "TOP_KEYS", "LISTS", "check_depth", "MAX_DEPTH"]
 
 TOP_KEYS = ("model", "parameters", "bodies", "wheelsets", "connections", "constraints", "variants")
@@ -53,16 +53,18 @@ def bundled_names() -> list[str]:
 
 def read_source(source: str | Path) -> tuple[dict, str]:
     """The raw model of a file or bundled model, and the label its messages use."""
+    text, label = read_source_text(source)
+    return parse_source_text(text, label), label
+
+
+def read_source_text(source: str | Path) -> tuple[str, str]:
+    """The text of a model file or bundled model, and the label its messages use (a study reads
+    it once and hashes it, so that its workers and its fingerprint see the same content)."""
     path = Path(source)
     if path.suffix != ".toml" and not path.exists():
         names = bundled_names()
         if str(source) in names:
-            text = _bundled_dir().joinpath(f"{source}.toml").read_text()
-            label = f"{source} (bundled)"
-            try:
-                return tomllib.loads(text), label
-            except tomllib.TOMLDecodeError as exc:  # pragma: no cover - bundled files are tested
-                raise ModelError(f"malformed TOML: {exc}", label) from None
+            return _bundled_dir().joinpath(f"{source}.toml").read_text(encoding="utf-8"), f"{source} (bundled)"
         raise ModelError(
             f"no such model file or bundled model{suggest(str(source), names)}"
             + ("" if suggest(str(source), names) else "; 'railstab models' lists the bundled ones"),
@@ -81,19 +83,23 @@ def read_source(source: str | Path) -> tuple[dict, str]:
         raise ModelError(f"a model file of {info.st_size / 1e6:.0f} MB: at most {MAX_FILE_BYTES // 10**6} MB "
                          "are read", str(source))
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8"), str(source)
     except FileNotFoundError:
         raise ModelError("no such file", str(source)) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ModelError(f"cannot be read: {exc}", str(source)) from None
+
+
+def parse_source_text(text: str, label: str) -> dict:
+    """The raw model (TOML data) of a model file's text; ``label`` names it in messages."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ModelError(f"malformed TOML: {exc}", str(source)) from None
+        raise ModelError(f"malformed TOML: {exc}", label) from None
     except RecursionError:
-        raise ModelError(f"tables or arrays nested too deeply (at most {MAX_DEPTH} levels)", str(source)) from None
-    check_depth(data, str(source))
-    return data, str(source)
+        raise ModelError(f"tables or arrays nested too deeply (at most {MAX_DEPTH} levels)", label) from None
+    check_depth(data, label)
+    return data
 
 
 def check_depth(data, source: str) -> None:

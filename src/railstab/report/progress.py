@@ -36,7 +36,8 @@ class ProgressBar:
         frac = min(max(done / total, 0.0), 1.0)
         fill = int(round(frac * self.width))
         elapsed = time.perf_counter() - self.start
-        self.stream.write(f"\r{self.label} [{'#' * fill}{'.' * (self.width - fill)}] {frac:4.0%} "
+        write = getattr(self.stream, "write_control", self.stream.write)   # the carriage return as it is
+        write(f"\r{self.label} [{'#' * fill}{'.' * (self.width - fill)}] {frac:4.0%} "
                           f"{done}/{total} {elapsed:.1f} s")
         self.stream.flush()
         self._shown = True

@@ -14,6 +14,7 @@ import numpy as np
 from ..errors import RequestError
 import math
 
+from ..resources import check_memory
 from ..units import dimension_words, parse_request_value
 
 __all__ = ["Axis", "Distribution", "parse_vary", "parse_sample", "grid_points", "sample_points", "saltelli_points"]
@@ -73,6 +74,7 @@ def parse_vary(text: str) -> Axis:
         raise RequestError(f"--vary {name}: N must be an integer, got {parts[2]!r}") from None
     if n < 1:
         raise RequestError(f"--vary {name}: N must be at least 1, got {n}")
+    _check_size(n, 1, f"--vary {name}: {n} values")
     if len(parts) == 4 and parts[3].strip() == "log":
         if not (start > 0 and stop > 0):
             raise RequestError(f"--vary {name}: a log axis needs positive ends")
@@ -122,8 +124,24 @@ def parse_sample(text: str) -> Distribution:
     return Distribution(name, kind, a, b, _unit_text(m.group(3)) or _unit_text(m.group(4)))
 
 
+#: Bytes a study holds per point beyond its coordinates: result columns, the done mask, a chunk's share.
+POINT_BYTES = 64
+
+
+def _check_size(n: int, d: int, what: str) -> None:
+    per = 8 * d + POINT_BYTES
+    check_memory(float(n) * per, what, per, "points")
+
+
+def _check_seed(seed) -> None:
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**63):
+        raise RequestError(f"--seed: expected an integer from 0 to 2^63 - 1, got {seed!r}")
+
+
 def grid_points(axes: list[Axis]) -> np.ndarray:
     """The full grid, shape (points, len(axes)); the last axis varies fastest."""
+    _check_size(math.prod(a.values.size for a in axes), len(axes),
+                "a grid of " + " x ".join(str(a.values.size) for a in axes) + " points")
     mesh = np.meshgrid(*[a.values for a in axes], indexing="ij")
     return np.stack([m.ravel() for m in mesh], axis=1)
 
@@ -137,6 +155,8 @@ def sample_points(dists: list[Distribution], n: int, design: str = "sobol", seed
     d = len(dists)
     if n < 1:
         raise RequestError(f"--samples: expected at least 1, got {n}")
+    _check_seed(seed)
+    _check_size(n, d, f"--samples {n}")
     if design == "sobol":
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")   # scipy warns when n is not a power of 2
@@ -160,6 +180,8 @@ def saltelli_points(dists: list[Distribution], n: int, seed=0) -> np.ndarray:
     from scipy.stats import qmc
 
     d = len(dists)
+    _check_seed(seed)
+    _check_size(n * (d + 2), d, f"--samples {n} for the indices ({n} x {d + 2} points)")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         u = qmc.Sobol(d=2 * d, scramble=True, seed=seed, bits=64).random(n)

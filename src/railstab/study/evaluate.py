@@ -146,6 +146,14 @@ class Evaluator:
     def check(self) -> None:
         """Refuse settings that cannot be served (RequestError)."""
 
+    def check_model(self, base: Model) -> None:
+        """Refuse a base model the study cannot analyse (ModelError): one whose constraints leave
+        no motion."""
+        from ..linear.formulation import formulate
+        from ..mechanics.assembly import assemble
+
+        formulate(assemble(base), "nullspace").require_motion("a study", base.source)
+
     def empty(self) -> dict:
         return {c: (None if c in self.floats else "") for c in self.columns}
 

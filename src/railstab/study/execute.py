@@ -1,16 +1,20 @@
 """Where a study's chunks run: in process, on a local process pool, or on a Dask cluster.
 
 Each executor is ``(submit(fn, *args) -> future, first_done(futures) -> one finished future,
-close(), slots)``; ``slots`` is the number of chunks computed at once.
+close(abort=False), slots)``; ``slots`` is the number of chunks computed at once.  ``close(abort=True)``
+(an interrupt, an error) ends the work at once: local workers are terminated, not waited for.
+Pool workers ignore SIGINT (the study's process decides) and exit when that process is gone.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
+from dataclasses import dataclass
 
 from ..errors import RequestError
 
-__all__ = ["executor", "evaluate_chunk"]
+__all__ = ["executor", "evaluate_chunk", "base_model", "ModelSource"]
 
 
 def executor(workers: int, scheduler: str | None):
@@ -24,8 +28,11 @@ def executor(workers: int, scheduler: str | None):
             client = Client(scheduler, timeout=20)
         except (OSError, TimeoutError) as exc:
             raise RequestError(f"--scheduler: cannot reach {scheduler}: {exc}") from None
+        except (ValueError, TypeError) as exc:      # a malformed address
+            raise RequestError(f"--scheduler: expected an address such as tcp://host:8786, got {scheduler!r} "
+                               f"({exc})") from None
         slots = max(1, sum(client.nthreads().values()))
-        return client.submit, _first(wait), client.close, slots
+        return client.submit, _first(wait), lambda abort=False: client.close(), slots
     if workers <= 1:
         class _Lazy:   # computed when its result is asked for: chunks run one by one, in order
             def __init__(self, fn, args):
@@ -34,7 +41,7 @@ def executor(workers: int, scheduler: str | None):
             def result(self):
                 return self.fn(*self.args)
 
-        return (lambda fn, *args: _Lazy(fn, args)), (lambda fs: fs[0]), (lambda: None), 1
+        return (lambda fn, *args: _Lazy(fn, args)), (lambda fs: fs[0]), (lambda abort=False: None), 1
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, wait
 
@@ -52,7 +59,28 @@ def executor(workers: int, scheduler: str | None):
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
-    return pool.submit, _first(wait), lambda: pool.shutdown(cancel_futures=True), workers
+    return pool.submit, _first(wait), lambda abort=False: _close_pool(pool, abort), workers
+
+
+def _close_pool(pool, abort: bool) -> None:
+    """Shut a process pool down: wait for it, or (``abort``) terminate its workers first."""
+    if not abort:
+        pool.shutdown(cancel_futures=True)
+        return
+    # ProcessPoolExecutor has no public way to stop running workers before Python 3.14
+    stop = getattr(pool, "terminate_workers", None)
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    if stop is not None:
+        stop()
+    else:
+        for proc in procs:
+            proc.terminate()
+    for proc in procs:
+        proc.join(2.0)
+        if proc.is_alive():       # pragma: no cover - a worker that ignores SIGTERM
+            proc.kill()
+            proc.join(1.0)
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 def _first(wait):
@@ -65,8 +93,11 @@ def _first(wait):
 def _watch_parent(parent: int) -> None:
     """Pool-worker initializer: exit as soon as the study's process is gone (killed with SIGKILL,
     say), instead of computing chunks nobody will write."""
+    import signal
     import threading
     import time
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C reaches the whole process group: the study decides
 
     def watch():
         while os.getppid() == parent:
@@ -76,21 +107,47 @@ def _watch_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
+@dataclass(frozen=True)
+class ModelSource:
+    """A study's model file as read once, at the start: its text and the label of its messages.
+
+    Workers build the model from this text, never from the file, so a file edited while a study
+    runs cannot mix two models in one study; the fingerprint hashes the same text.
+    """
+
+    text: str
+    label: str
+
+    @classmethod
+    def read(cls, source) -> "ModelSource":
+        """The text of a model file or bundled model (:func:`railstab.model.files.read_source_text`)."""
+        if isinstance(source, ModelSource):
+            return source
+        from ..model.files import read_source_text
+
+        return cls(*read_source_text(source))
+
+    @property
+    def digest(self) -> str:
+        """SHA-256 of the text."""
+        return hashlib.sha256(self.text.encode("utf-8")).hexdigest()
+
+
 _BASES: dict = {}
 
 
 def base_model(source, variant, overrides):
-    """The study's base model, loaded once per process (and again when its file changed)."""
-    from pathlib import Path
+    """The study's base model (``source`` a :class:`ModelSource`, a file or a bundled name), built
+    once per process from the source's text."""
+    from ..model import model_from_dict
+    from ..model.files import parse_source_text
 
-    from ..model import load_model
-
-    path = Path(str(source))
-    stamp = path.stat().st_mtime_ns if path.exists() else None   # an edited file is read again
-    key = (str(source), stamp, variant, tuple((k, repr(v)) for k, v in overrides))
+    ms = ModelSource.read(source)
+    key = (ms.digest, ms.label, variant, tuple((k, repr(v)) for k, v in overrides))
     hit = _BASES.get(key)      # never read back after clear(): threads of a Dask worker share it
     if hit is None:
-        hit = load_model(source, variant=variant, overrides=list(overrides))
+        hit = model_from_dict(parse_source_text(ms.text, ms.label), source=ms.label, variant=variant,
+                              overrides=list(overrides))
         _BASES.clear()
         _BASES[key] = hit
     return hit

@@ -10,32 +10,41 @@ of millions of points.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import ModelError, RequestError
+from ..errors import ModelError, RailstabWarning, RequestError
+from ..resources import cores
 from .evaluate import CriticalSpeeds, Evaluator, path_note
-from .execute import base_model, evaluate_chunk, executor
+from .execute import ModelSource, base_model, evaluate_chunk, executor
 from .result import Study
-from .store import StudyColumns, fingerprint, header, parquet_to_csv, read_done, row, write_parquet
+from .store import (OutputLock, StudyColumns, fingerprint, header, parquet_to_csv, read_done, rewrite_rows, row,
+                    write_parquet)
 
 __all__ = ["run_study"]
 
 
 class _Output:
-    """The output file of a study: the fingerprint beside it, the rows already there, the writer."""
+    """The output file of a study: locked while the study runs, its fingerprint beside it, the
+    rows already there (checked), the writer."""
 
-    def __init__(self, output, resume: bool, head, names, evaluator: Evaluator, stamp: str):
+    def __init__(self, output, resume: bool, overwrite: bool, head, names, evaluator: Evaluator, stamp: str,
+                 points: np.ndarray):
         self.names, self.ev, self.head = names, evaluator, head
         self.path = Path(output) if output else None
         self.parquet = None
+        self.lock = None
         self.done: dict[int, dict] = {}
         self.fh = self.writer = None
         if self.path is None:
             return
+        if self.path.is_dir():
+            raise RequestError(f"--output: {str(self.path)!r} is a folder; give a file name (.csv or .parquet)")
         if not self.path.parent.exists():
             raise RequestError(f"--output: the folder {str(self.path.parent)!r} does not exist")
         if self.path.suffix.lower() == ".parquet":
@@ -49,27 +58,48 @@ class _Output:
         elif self.path.suffix.lower() != ".csv":
             raise RequestError(f"--output: expected a .csv or .parquet file, got {str(self.path)!r}")
         final = self.parquet or self.path
-        side = final.with_name(final.name + ".study")
-        cols = (names, evaluator.columns, evaluator.floats)
-        if self.parquet is not None and resume and self.parquet.exists() and not self.path.exists():
-            if not side.exists() or side.read_text().strip() != stamp:
-                raise RequestError(f"--resume: {self.parquet} was written by another study; remove it or drop "
-                                   "--resume")
-            parquet_to_csv(self.parquet, self.path, head, *cols)   # a finished study: nothing left to compute
+        self.lock = OutputLock(final.with_name(final.name + ".study"), final)
+        try:
+            self._prepare(resume, overwrite, stamp, points, final)
+        except BaseException:
+            self.lock.release()
+            raise
+
+    def _prepare(self, resume, overwrite, stamp, points, final) -> None:
+        cols = (self.names, self.ev.columns, self.ev.floats)
+        earlier = self.lock.read()
+        present = [f for f in (self.parquet, self.path) if f is not None and f.exists() and f.stat().st_size > 0]
+        if present and not resume:
+            if not overwrite:
+                raise RequestError(f"--output {final} already holds results of a study: --resume continues it, "
+                                   "--overwrite replaces it (nothing was changed)")
+            for f in present:
+                f.unlink()
+            present = []
+        if resume and present and earlier != stamp:
+            raise RequestError(f"--resume: {final} was written by another study (other points, seed, design, range, "
+                               "tolerance, settings, variant, --set overrides, railstab version or model file content); remove it, "
+                               "choose another --output, or drop --resume")
+        if self.parquet is not None and resume and self.parquet in present and not self.path.exists():
+            parquet_to_csv(self.parquet, self.path, self.head, *cols)   # a finished study: nothing left to compute
         if resume and self.path.exists():
-            if not side.exists() or side.read_text().strip() != stamp:
-                raise RequestError(f"--resume: {self.path} was written by another study (other points, seed, "
-                                   "design, range, tolerance, settings or model); remove it or drop --resume")
-            self.done = read_done(self.path, head, *cols)
-        elif self.path.exists() and not resume:
-            self.path.unlink()
-        side.write_text(stamp + "\n")
+            self.done, refused = read_done(self.path, self.head, *cols, points)
+            if refused:
+                shown = "; ".join(f"line {line}: {why}" for line, why in refused[:5])
+                more = f" (and {len(refused) - 5} more)" if len(refused) > 5 else ""
+                warnings.warn(f"--resume: {len(refused)} row{'s' * (len(refused) != 1)} of {self.path} "
+                              f"refused and computed again: {shown}{more}", RailstabWarning, stacklevel=4)
+                rewrite_rows(self.path, self.head, [self.done[p] for p in sorted(self.done)], *cols)
+        self.lock.write(stamp)
 
     def open(self) -> None:
         if self.path is None:
             return
         new = not self.path.exists() or self.path.stat().st_size == 0
-        self.fh = open(self.path, "a", newline="", encoding="utf-8")
+        try:
+            self.fh = open(self.path, "a", newline="", encoding="utf-8")
+        except OSError as exc:
+            raise RequestError(f"--output {self.path}: cannot be written ({exc.strerror})") from None
         self.writer = csv.writer(self.fh, lineterminator="\n")
         if new:
             self.writer.writerow(self.head)
@@ -86,11 +116,17 @@ class _Output:
     def close(self) -> None:
         if self.fh is not None:
             self.fh.close()
+            self.fh = None
 
     def finish(self, study: Study) -> None:
         if self.parquet is not None:
             write_parquet(self.parquet, study.names, study.points, study.columns, self.ev.columns)
             self.path.unlink(missing_ok=True)
+
+    def release(self) -> None:
+        self.close()
+        if self.lock is not None:
+            self.lock.release()
 
 
 def _run_chunks(chunks, points, evaluator, args, workers, scheduler, results, out, progress, done_count) -> int:
@@ -99,6 +135,7 @@ def _run_chunks(chunks, points, evaluator, args, workers, scheduler, results, ou
     source, variant, overrides, names, fast = args
     submit, first_done, close, slots = executor(workers, scheduler)
     fast_points = 0
+    finished_ok = False
     try:
         window = max(4 * slots, 2)
         inflight: dict = {}
@@ -124,10 +161,47 @@ def _run_chunks(chunks, points, evaluator, args, workers, scheduler, results, ou
             finished += len(chunks[k])
             if progress is not None:
                 progress(done_count + finished, points.shape[0])
+        finished_ok = True
     finally:
-        close()
+        if finished_ok:
+            close()
+        else:       # an interrupt or an error: stop the workers now; further Ctrl-C cannot cut this short
+            with _signals_held():
+                close(abort=True)
+                _keep_finished(pending, out, results)
         out.close()
     return fast_points
+
+
+def _keep_finished(pending: dict, out, results) -> None:
+    """Write the chunks that finished ahead of an earlier one still running when the study was
+    stopped (out of study order: a resume takes rows in any order), so no finished point is lost."""
+    for k in sorted(pending):
+        recs = pending.pop(k)
+        for rec in recs:
+            rec.pop("_fast", None)
+            results.put(rec["point"], rec)
+        try:
+            out.write(recs)
+        except OSError:      # the error that stopped the study may be the disk's
+            return
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """SIGINT and SIGTERM ignored for the duration (in the main thread; elsewhere a no-op)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 def _path_count(note: str, fast_points: int, computed: int) -> str:
@@ -137,6 +211,26 @@ def _path_count(note: str, fast_points: int, computed: int) -> str:
         return "parametric fast path (every point computed)"
     return (f"parametric fast path for {fast_points} of {computed} points computed (the others rebuilt one by "
             "one: values the model might refuse, another rank of L, or a failed batch)")
+
+
+#: More local processes than this many per core are refused (each point would wait for a core).
+MAX_WORKERS_PER_CORE = 4
+
+
+def _check_workers(workers, scheduler) -> None:
+    """Local processes: at least 1; beyond the cores a warning (they share the cores and each
+    spawns its own interpreter), beyond :data:`MAX_WORKERS_PER_CORE` per core a refusal."""
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise RequestError(f"--workers: expected 1 or more, got {workers!r}")
+    if scheduler:
+        return
+    n = cores()
+    if workers > MAX_WORKERS_PER_CORE * n:
+        raise RequestError(f"--workers {workers}: this machine has {n} core{'s' * (n != 1)}; more than "
+                           f"{MAX_WORKERS_PER_CORE * n} processes only slow the study down (give at most {n})")
+    if workers > n:
+        warnings.warn(f"--workers {workers} on {n} core{'s' * (n != 1)}: the processes share the cores, "
+                      f"the study is not faster than with {n}", RailstabWarning, stacklevel=3)
 
 
 def _check_names(base, names, unit_texts=()) -> None:
@@ -157,7 +251,7 @@ def _check_names(base, names, unit_texts=()) -> None:
 
 def run_study(source, names: list[str], points: np.ndarray, vmin: float | None = None, vmax: float | None = None,
               *, variant=None, overrides=(), tol: float = 1e-6, output: str | Path | None = None,
-              resume: bool = False, workers: int | None = None, scheduler: str | None = None, chunk: int = 256,
+              resume: bool = False, overwrite: bool = False, workers: int | None = None, scheduler: str | None = None, chunk: int = 256,
               progress=None, axes=None, distributions=None, fast: bool = True, verify: int = 0,
               evaluator: Evaluator | None = None) -> Study:
     """A study's results at every point, in chunks, appended to ``output`` as they finish.
@@ -182,7 +276,13 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float | None =
         CSV file: the parameters, then the evaluator's columns (critical_speed, frequency_hz,
         label, status), then point; or ``.parquet``.
     resume : bool
-        Keep the points already in ``output`` and compute only the others.
+        Keep the points already in ``output`` and compute only the others.  Refused when the
+        output was written by another study (its fingerprint: the points, the model file's
+        content, variant, overrides, settings and railstab version); rows that are damaged or do
+        not match the study's points are reported and computed again.
+    overwrite : bool
+        Replace an output that already holds results (without it, and without ``resume``, such an
+        output is refused).
     chunk : int
         Points per chunk: the unit of work sent to a worker and appended to ``output``.
     workers : int, optional
@@ -215,17 +315,31 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float | None =
     points = np.atleast_2d(np.asarray(points, dtype=float))
     if points.shape[1] != len(names):
         raise RequestError("each point needs one value per parameter")
-    if workers is not None and workers < 1:
-        raise RequestError(f"--workers: expected 1 or more, got {workers}")
+    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+        raise RequestError(f"--chunk: expected a number of points, 1 or more, got {chunk!r}")
+    if workers is not None:
+        _check_workers(workers, scheduler)
     if len(set(names)) != len(names):
         raise RequestError(f"a parameter is varied twice: {', '.join(names)}")
+    source = ModelSource.read(source)    # read once: the workers and the fingerprint see this text
     base = base_model(source, variant, overrides)   # validates the base model early (shared with in-process work)
+    ev.check_model(base)
     specs = list(axes or []) + list(distributions or [])
     _check_names(base, names, [getattr(sp, "unit_text", None) for sp in specs] if len(specs) == len(names) else ())
     path = path_note(base, names, fast)
     head = header(names, ev.columns)
-    stamp = fingerprint(points, source, variant, overrides, names, ev.fingerprint())
-    out = _Output(output, resume, head, names, ev, stamp)
+    stamp = fingerprint(points, source.digest, variant, overrides, names, ev.fingerprint())
+    out = _Output(output, resume, overwrite, head, names, ev, stamp, points)
+    try:
+        return _run(out, source, names, points, ev, variant, overrides, fast, workers, scheduler, chunk, progress,
+                    axes, distributions, base, path)
+    finally:
+        out.release()
+
+
+def _run(out, source, names, points, ev, variant, overrides, fast, workers, scheduler, chunk, progress, axes,
+         distributions, base, path) -> Study:
+    """The body of :func:`run_study` once its output is locked and checked."""
     mask = np.ones(points.shape[0], dtype=bool)
     mask[list(out.done)] = False
     todo = np.flatnonzero(mask)
@@ -233,12 +347,12 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float | None =
     if workers is None:
         # in process while that takes about a second: a pool costs about that to start
         small = 1024 if path.startswith("parametric") else 128
-        workers = 1 if len(todo) <= small else (os.cpu_count() or 1)
+        workers = 1 if len(todo) <= small else cores()
     results = StudyColumns(points.shape[0], ev.floats, [c for c in ev.columns if c not in ev.floats])
     for i, rec in out.done.items():
         results.put(i, rec)
     out.open()
-    fast_points = _run_chunks(chunks, points, ev, (str(source), variant, overrides, names, fast), workers, scheduler,
+    fast_points = _run_chunks(chunks, points, ev, (source, variant, overrides, names, fast), workers, scheduler,
                               results, out, progress, len(out.done))
     quantity = ev.columns[0]
     study = Study(names=list(names), points=points, columns=results,

@@ -14,13 +14,15 @@ import hashlib
 import io
 import json
 import os
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import RequestError
 
-__all__ = ["StudyColumns", "header", "row", "read_done", "fingerprint", "write_parquet", "parquet_to_csv"]
+__all__ = ["StudyColumns", "header", "row", "read_done", "rewrite_rows", "fingerprint", "write_parquet",
+           "parquet_to_csv", "text_cell", "read_text_cell", "OutputLock"]
 
 
 class StudyColumns:
@@ -82,46 +84,137 @@ def header(names, columns) -> list[str]:
     return list(names) + list(columns) + ["point"]
 
 
+#: First characters that make a spreadsheet evaluate a cell (a formula), and the quote that escapes them.
+_FORMULA_START = ("=", "+", "-", "@", "\t", "\r", "'")
+
+
+def text_cell(text: str) -> str:
+    """A text cell as written: prefixed with ``'`` when it begins with ``= + - @``, a tab, a carriage
+    return or ``'`` itself, so that a spreadsheet shows it as text instead of evaluating it;
+    :func:`read_text_cell` gives the text back unchanged."""
+    return "'" + text if text.startswith(_FORMULA_START) else text
+
+
+def read_text_cell(cell: str) -> str:
+    """The text of a cell written by :func:`text_cell`."""
+    return cell[1:] if cell.startswith("'") else cell
+
+
 def row(rec: dict, names, columns, floats) -> list[str]:
     def num(x):
         return "" if x is None else repr(float(x))
-    return [num(rec[n]) for n in names] + [num(rec[c]) if c in floats else rec[c] for c in columns] + \
+    return [num(rec[n]) for n in names] + [num(rec[c]) if c in floats else text_cell(rec[c]) for c in columns] + \
         [str(rec["point"])]
 
 
-def read_done(path: Path, head: list[str], names, columns, floats) -> dict[int, dict]:
-    """Records already in an output file; a torn last line (a kill mid-write) is cut off."""
+def read_done(path: Path, head: list[str], names, columns, floats, points: np.ndarray | None = None):
+    """Records already in an output file, checked against the study's points, and the rows refused.
+
+    A torn last line (a kill mid-write) is cut off.  A row is refused, and its point computed
+    again, when it does not have the header's number of fields, a field does not parse, its
+    ``point`` is not an index of the study, its parameters differ from that point's, its status is
+    empty, or its point appears on another row too.
+
+    Returns
+    -------
+    done : dict
+        point -> record of the rows kept.
+    refused : list of (int, str)
+        Line number (1-based, the header is line 1) and the reason, of every row refused.
+    """
     raw = path.read_bytes()
     if raw and not raw.endswith(b"\n"):
         cut = raw.rfind(b"\n") + 1
         with open(path, "r+b") as fh:
             fh.truncate(cut)
         raw = raw[:cut]
-    text = raw.decode("utf-8")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise RequestError(f"--resume: {path} is not a study's CSV file (not UTF-8 text: {exc.reason})") from None
     if not text.strip():
-        return {}
-    rows = list(csv.reader(io.StringIO(text)))
+        return {}, []
+    try:
+        rows = list(csv.reader(io.StringIO(text)))
+    except csv.Error as exc:
+        raise RequestError(f"--resume: {path} is not a study's CSV file ({exc})") from None
     if rows[0] != head:
         raise RequestError(f"--resume: {path} has the columns {rows[0]}, this study writes {head}")
-    done = {}
+    refused: list[tuple[int, str]] = []
+    parsed: list[tuple[int, dict]] = []
     n = len(names)
-    for r in rows[1:]:
-        if len(r) != len(head):
-            continue
-        rec = {name: float(v) for name, v in zip(names, r)}
-        for c, v in zip(columns, r[n:-1]):
-            rec[c] = (float(v) if v else None) if c in floats else v
-        rec["point"] = int(r[-1])
-        done[rec["point"]] = rec
-    return done
+    size = None if points is None else points.shape[0]
+    for line, r in enumerate(rows[1:], start=2):
+        rec, why = _parse_row(r, head, names, columns, floats, n, size, points)
+        if rec is None:
+            refused.append((line, why))
+        else:
+            parsed.append((line, rec))
+    times = Counter(rec["point"] for _, rec in parsed)
+    done: dict[int, dict] = {}
+    for line, rec in parsed:
+        p = rec["point"]
+        if times[p] > 1:         # the same point on several rows: none of them is trusted
+            refused.append((line, f"point {p} is on {times[p]} rows"))
+        else:
+            done[p] = rec
+    return done, sorted(refused)
 
 
-def fingerprint(points: np.ndarray, source, variant, overrides, names, settings: list) -> str:
-    """A hash of everything that fixes a study's results: its points, the model named, the
-    variant and overrides, the names, and what is computed with which settings."""
-    return hashlib.sha256(np.ascontiguousarray(points).tobytes() + json.dumps(
-        [str(source), variant, [list(map(str, o)) for o in overrides], list(names)] + list(settings)).encode()
-    ).hexdigest()
+def _parse_row(r, head, names, columns, floats, n, size, points):
+    """(record, "") of a row, or (None, the reason it is refused)."""
+    if len(r) != len(head):
+        return None, f"{len(r)} fields, the header has {len(head)}"
+    try:
+        p = int(r[-1])
+    except ValueError:
+        return None, f"point {r[-1]!r} is not an integer"
+    if size is not None and not 0 <= p < size:
+        return None, f"point {p} is not an index of this study's {size} points"
+    rec: dict = {}
+    for k, (name, v) in enumerate(zip(names, r)):
+        try:
+            rec[name] = float(v)
+        except ValueError:
+            return None, f"{name} = {v!r} is not a number"
+        if points is not None and rec[name] != points[p, k]:
+            return None, f"{name} = {v} differs from point {p}'s value {points[p, k]!r}"
+    for c, v in zip(columns, r[n:-1]):
+        if c in floats:
+            try:
+                rec[c] = float(v) if v else None
+            except ValueError:
+                return None, f"{c} = {v!r} is not a number"
+        else:
+            rec[c] = read_text_cell(v)
+    if "status" in rec and not rec["status"]:
+        return None, "no status"
+    rec["point"] = p
+    return rec, ""
+
+
+def rewrite_rows(path: Path, head: list[str], records, names, columns, floats) -> None:
+    """Replace a CSV file by the header and ``records`` (atomically: a kill leaves the old or the new file)."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(head)
+        for rec in records:
+            w.writerow(row(rec, names, columns, floats))
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def fingerprint(points: np.ndarray, model_digest: str, variant, overrides, names, settings: list) -> str:
+    """A hash of everything that fixes a study's results: its points, the *content* of the model
+    file (its SHA-256, not its path), the variant and overrides, the names, what is computed with
+    which settings (range, tolerance, verification), and the version of railstab."""
+    from ..version import __version__
+
+    doc = {"railstab": __version__, "model": model_digest, "variant": variant,
+           "overrides": [list(map(str, o)) for o in overrides], "names": list(names), "settings": list(settings)}
+    return hashlib.sha256(np.ascontiguousarray(points).tobytes() + json.dumps(doc).encode()).hexdigest()
 
 
 def write_parquet(path: Path, names, points: np.ndarray, columns: StudyColumns, order) -> None:
@@ -151,3 +244,67 @@ def parquet_to_csv(path: Path, csv_path: Path, head: list[str], names, columns, 
         w.writerow(head)
         for rec in table:
             w.writerow(row(rec, names, columns, floats))
+
+
+class OutputLock:
+    """An OS lock on a study's fingerprint file (``FILE.study``), held while the study writes FILE.
+
+    ``flock`` is released by the OS when the process ends in any way (SIGKILL included), so a
+    killed study never leaves a stale lock; a second study on the same file is refused at once.
+    The fingerprint is read and written through the locked descriptor.  Where the OS has no
+    ``flock`` (Windows), the study runs unlocked.
+
+    Parameters
+    ----------
+    path : Path
+        The fingerprint file (created if missing).
+    output : Path
+        The output it guards (named in the message).
+
+    Raises
+    ------
+    RequestError
+        When another process holds the lock, or the file cannot be created.
+    """
+
+    def __init__(self, path: Path, output: Path):
+        self.path = path
+        try:
+            self.fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise RequestError(f"--output {output}: cannot write beside it ({path.name}: {exc.strerror})") from None
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - Windows
+            return
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(self.fd)
+            self.fd = None
+            raise RequestError(f"--output {output}: another study is writing this file now (it holds the lock on "
+                               f"{path.name}); wait for it to end, or write to another file") from None
+
+    def read(self) -> str:
+        """The fingerprint written there ("" for a new file)."""
+        os.lseek(self.fd, 0, os.SEEK_SET)
+        chunks = []
+        while True:
+            b = os.read(self.fd, 65536)
+            if not b:
+                break
+            chunks.append(b)
+        return b"".join(chunks).decode("utf-8", "replace").strip()
+
+    def write(self, stamp: str) -> None:
+        """Replace the fingerprint (synced)."""
+        os.ftruncate(self.fd, 0)
+        os.lseek(self.fd, 0, os.SEEK_SET)
+        os.write(self.fd, (stamp + "\n").encode())
+        os.fsync(self.fd)
+
+    def release(self) -> None:
+        """Unlock (closing the descriptor); idempotent."""
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None

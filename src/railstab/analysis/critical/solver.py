@@ -171,6 +171,7 @@ class CriticalSpeedSolver:
         """The critical speed in [vmin, vmax] (m/s, or strings with units); see :func:`critical_speed`."""
         vmin, vmax = check_range(vmin, vmax, tol)
         check_verify(verify)
+        self.formulation.require_motion("a critical-speed search", self.model.source)
         family = self.formulation.family
         r = search(family, vmin, vmax, SearchSettings(tol=tol, all_crossings=all_crossings, verify=verify))[0]
         if self._scales is None:
