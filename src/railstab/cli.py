@@ -636,8 +636,22 @@ def _terminate_as_interrupt():
     return signal.signal(signal.SIGTERM, handler)
 
 
+def _ignore_signals() -> None:
+    """SIGINT and SIGTERM ignored from now on (the process is ending)."""
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``railstab`` console script; returns the exit status."""
+    """Entry point of the ``railstab`` console script; returns the exit status.
+
+    With ``argv`` None (the process's own command line), an interrupt (Ctrl-C, SIGTERM) leaves
+    further SIGINT and SIGTERM ignored while the process ends, so no sequence of them cuts the
+    cleanup short; called with ``argv`` (tests, scripts), the handlers are restored.
+    """
     parser = _parser()
     try:
         args = parser.parse_args(argv)
@@ -663,12 +677,13 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(str(exc))
     except BrokenPipeError:  # e.g. piped into head
         return EXIT_OK
-    except Terminated:
-        print("railstab: terminated (what was written is kept)", file=sys.stderr)
-        return 143
-    except KeyboardInterrupt:
-        print("railstab: interrupted (what was written is kept)", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:      # Ctrl-C or SIGTERM: further ones must not cut the exit short
+        if argv is None:                  # the process's own command line: it ends now
+            _ignore_signals()
+            previous_term = None
+        terminated = isinstance(exc, Terminated)
+        print(f"railstab: {'terminated' if terminated else 'interrupted'} (what was written is kept)", file=sys.stderr)
+        return 143 if terminated else 130
     except Exception as exc:  # noqa: BLE001 - last resort: exit 1, traceback on request
         if os.environ.get("RAILSTAB_DEBUG"):
             raise
