@@ -245,7 +245,7 @@ def test_a_failed_search_leaves_no_stale_state():
 
     s = CriticalSpeedSolver("cooperrider")
     for _ in range(2):
-        with pytest.raises(RequestError, match="speed range must lie within"):
+        with pytest.raises(RequestError, match="vmax: the speed must be between 1e-06 and 100000 m/s"):
             s.solve(1.0, 2e5, all_crossings=True)
     assert s.solve(10.0, 100.0).critical_speed == pytest.approx(_first_crossing("cooperrider"), rel=2e-6)
 

@@ -119,9 +119,53 @@ def _common(p: argparse.ArgumentParser, formats=("table", "json")) -> None:
                    help="override a parameter or key path, e.g. --set conicity=0.2 "
                         "--set 'connections.axlebox-*.stiffness.x=2e8' (repeatable)")
     p.add_argument("--format", choices=formats, default="table", help="output format (default table)")
-    p.add_argument("--threads", type=int, default=None, metavar="N",
+    p.add_argument("--threads", type=_integer, default=None, metavar="N",
                    help="BLAS/LAPACK threads (default 1 for one model: on a small or busy machine more threads "
                         "make it slower, see docs/performance.md; studies: BLAS's own default, pool workers 1)")
+
+
+def _integer(text: str) -> int:
+    """An integer option: ASCII digits with an optional sign (no other script's digits, no '1_000')."""
+    import re
+
+    if not re.fullmatch(r"[+-]?[0-9]+", text.strip()):
+        raise argparse.ArgumentTypeError(f"expected an integer (digits 0-9), got {text!r}")
+    return int(text)
+
+
+def _real(text: str) -> float:
+    """A real option (a tolerance): one number by the strict grammar, without a unit."""
+    from .units import parse_value
+
+    try:
+        value, dims = parse_value(text.strip())
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r} ({exc})") from None
+    if dims is not None:
+        raise argparse.ArgumentTypeError(f"expected a plain number, got {text!r}")
+    return value
+
+
+def _names(text: str, what: str) -> list[str]:
+    """A comma-separated list of an option: no empty entry, none twice."""
+    items = [t.strip() for t in text.split(",")]
+    if not text.strip() or any(not t for t in items):
+        raise RequestError(f"{what}: expected a comma-separated list without empty entries, got {text!r}")
+    twice = sorted({t for t in items if items.count(t) > 1})
+    if twice:
+        raise RequestError(f"{what}: {', '.join(twice)} given twice")
+    return items
+
+
+def _numbers(text: str, what: str) -> list[int]:
+    """A comma-separated list of mode numbers (ASCII digits)."""
+    out = []
+    for part in _names(text, what):
+        try:
+            out.append(_integer(part))
+        except argparse.ArgumentTypeError:
+            raise RequestError(f"{what}: expected mode numbers like 2,8, got {text!r}") from None
+    return out
 
 
 def _verify_arg(text: str):
@@ -129,8 +173,8 @@ def _verify_arg(text: str):
     if text.strip() == "auto":
         return "auto"
     try:
-        return int(text)
-    except ValueError:
+        return _integer(text)
+    except argparse.ArgumentTypeError:
         raise argparse.ArgumentTypeError(f"expected a number of speeds or 'auto', got {text!r}") from None
 
 
@@ -154,7 +198,7 @@ def _add_critical_speed(sub) -> None:
     _common(cs)
     cs.add_argument("--range", dest="speed_range", default=DEFAULT_RANGE, metavar="VMIN:VMAX",
                     help=f"speed range, m/s or with units ('10 km/h:300 km/h'); default {DEFAULT_RANGE}")
-    cs.add_argument("--tol", type=float, default=1e-6, help="relative tolerance on the speed (default 1e-6)")
+    cs.add_argument("--tol", type=_real, default=1e-6, help="relative tolerance on the speed (default 1e-6)")
     cs.add_argument("--all", action="store_true", help="list every crossing in the range (second modes, "
                     "re-stabilisation)")
     cs.add_argument("--method", choices=("nullspace", "projector"), default="nullspace",
@@ -173,7 +217,7 @@ def _add_sweep(sub) -> None:
     _common(sw, ("table", "json", "csv"))
     sw.add_argument("--range", dest="speed_range", default=DEFAULT_RANGE, metavar="VMIN:VMAX",
                     help=f"speed range, m/s or with units; default {DEFAULT_RANGE}")
-    sw.add_argument("--steps", type=int, default=100, help="number of speeds (default 100)")
+    sw.add_argument("--steps", type=_integer, default=100, help="number of speeds (default 100)")
     sw.add_argument("--method", choices=("nullspace", "projector"), default="nullspace")
     sw.add_argument("--plot", metavar="FILE", help="root locus, damping and frequency against speed "
                     "(png, svg, pdf)")
@@ -201,10 +245,10 @@ def _add_limit(sub) -> None:
     lm.add_argument("--directions", default="x,y", help="comma-separated directions (default x,y)")
     lm.add_argument("--stiffness", default="1e7:1e12", metavar="KMIN:KMAX",
                     help="stiffness range, N/m or with units (default 1e7:1e12), spaced logarithmically")
-    lm.add_argument("--steps", type=int, default=11, help="number of stiffnesses (default 11)")
+    lm.add_argument("--steps", type=_integer, default=11, help="number of stiffnesses (default 11)")
     lm.add_argument("--speed", help="speed, m/s or with units; default the model's")
     lm.add_argument("--method", choices=("projector", "nullspace"), default="projector")
-    lm.add_argument("--mode", type=int, help="constrained mode j for the plot (default the least stable)")
+    lm.add_argument("--mode", type=_integer, help="constrained mode j for the plot (default the least stable)")
     lm.add_argument("--plot", metavar="FILE", help="the paper's Fig. 2 and the eigenvalue paths (png, svg, pdf)")
 
 
@@ -217,10 +261,10 @@ def _add_study(sub) -> None:
                     help="a grid axis over a parameter or key path (repeatable)")
     st.add_argument("--sample", nargs="+", default=[], metavar="'NAME~uniform(a,b)'",
                     help="sampled parameters: NAME~uniform(a,b), NAME~normal(mu,sigma), NAME~loguniform(a,b)")
-    st.add_argument("--samples", type=int, default=256, help="number of samples (default 256)")
+    st.add_argument("--samples", type=_integer, default=256, help="number of samples (default 256)")
     st.add_argument("--design", choices=("sobol", "lhs", "random"), default="sobol",
                     help="sampling design (default sobol, scrambled)")
-    st.add_argument("--seed", type=int, default=0, help="seed of the design (default 0)")
+    st.add_argument("--seed", type=_integer, default=0, help="seed of the design (default 0)")
     st.add_argument("--indices", action="store_true", help="first-order and total Sobol' indices "
                     "(samples x (parameters + 2) evaluations; --samples a power of 2)")
     st.add_argument("--quantity", choices=("critical-speed", "damping"), default="critical-speed",
@@ -229,7 +273,7 @@ def _add_study(sub) -> None:
     st.add_argument("--speed", help="speed of --quantity damping, m/s or with units (default the model's)")
     st.add_argument("--range", dest="speed_range", default=DEFAULT_RANGE, metavar="VMIN:VMAX",
                     help=f"speed range of the critical-speed search (default {DEFAULT_RANGE})")
-    st.add_argument("--tol", type=float, default=1e-6, help="relative tolerance (default 1e-6)")
+    st.add_argument("--tol", type=_real, default=1e-6, help="relative tolerance (default 1e-6)")
     st.add_argument("--verify", type=_verify_arg, default=0, metavar="N|auto",
                     help="also check max Re p at N speeds below each point's result (eigenvalues only): a guard "
                          "against windows of instability too narrow for the dip test, about N x 0.05 ms a point "
@@ -240,9 +284,9 @@ def _add_study(sub) -> None:
                     "when the model file, settings or points differ; damaged rows are computed again)")
     st.add_argument("--overwrite", action="store_true", help="replace the results already in --output (without "
                     "it, and without --resume, an --output that holds results is refused)")
-    st.add_argument("--workers", type=int, help="local processes (default: the cores, for large studies)")
+    st.add_argument("--workers", type=_integer, help="local processes (default: the cores, for large studies)")
     st.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed cluster (tcp://host:port)")
-    st.add_argument("--chunk", type=int, default=256, help="points per chunk (default 256)")
+    st.add_argument("--chunk", type=_integer, default=256, help="points per chunk (default 256)")
     st.add_argument("--plot", metavar="FILE", help="V_c against a parameter, a contour map over two, or "
                     "histogram and CDF (png, svg, pdf)")
 
@@ -400,13 +444,8 @@ def _cmd_compare(args) -> int:
     from .model import parse_override
     from .report.tables import compare_table, to_json
 
-    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
-    shapes = None
-    if args.shapes:
-        try:
-            shapes = [int(x) for x in args.shapes.split(",")]
-        except ValueError:
-            raise RequestError(f"--shapes: expected mode numbers like 2,8, got {args.shapes!r}") from None
+    variants = _names(args.variants, "--variants")
+    shapes = _numbers(args.shapes, "--shapes") if args.shapes is not None else None
     overrides = [parse_override(s) for s in args.overrides]
     res = compare(args.model or DEFAULT_MODEL, variants, speed=_speed(args.speed), method=args.method,
                   overrides=overrides)
@@ -425,7 +464,9 @@ def _cmd_limit(args) -> int:
     parts = args.stiffness.split(":")
     if len(parts) != 2:
         raise RequestError(f"--stiffness: expected KMIN:KMAX, got {args.stiffness!r}")
-    dirs = [d.strip() for d in args.directions.split(",") if d.strip()]
+    dirs = _names(args.directions, "--directions")
+    if args.mode is not None and not args.plot:
+        raise RequestError("--mode chooses the mode of --plot; give --plot FILE too")
     dim = "angular_stiffness" if dirs == ["yaw"] else "stiffness"
     try:
         lo, hi = (to_si(p.strip(), dim) for p in parts)
@@ -438,6 +479,9 @@ def _cmd_limit(args) -> int:
     model = _load(args)
     res = stiff_limit(model, args.connections, dirs, np.geomspace(lo, hi, args.steps), speed=_speed(args.speed),
                       method=args.method)
+    if args.mode is not None and not any(pr.index == args.mode for pr in res.pairs):
+        raise RequestError(f"--mode {args.mode}: the constrained modes with an elastic counterpart are "
+                           f"{', '.join(str(pr.index) for pr in res.pairs) or 'none'}")
     print(to_json(res.to_dict()) if args.format == "json" else limit_table(res))
     if args.plot:
         _agg()
@@ -512,7 +556,7 @@ def _cmd_sensitivity(args) -> int:
     _check_plot_path(args.plot)
     lo, hi = _range(args.speed_range)
     model = _load(args)
-    params = [p.strip() for p in args.parameters.split(",")] if args.parameters else None
+    params = _names(args.parameters, "--parameters") if args.parameters is not None else None
     res = sensitivity(model, lo, hi, parameters=params)
     print(to_json(res.to_dict()) if args.format == "json" else sensitivity_table(res))
     if args.plot:
@@ -529,11 +573,7 @@ def _indices(text: str, result) -> list[int]:
     if text == "all":
         return [m.index for m in result.physical]
     out = []
-    for part in text.split(","):
-        try:
-            j = int(part)
-        except ValueError:
-            raise RequestError(f"--shapes: expected mode numbers like 2,8, got {text!r}") from None
+    for j in _numbers(text, "--shapes"):
         if not 1 <= j <= len(result.modes):
             raise RequestError(f"--shapes: there is no mode {j} (modes are numbered 1 to {len(result.modes)})")
         out.append(j)
@@ -547,7 +587,7 @@ def _cmd_modes(args) -> int:
     _check_plot_path(args.plot)
     model = _load(args)
     result = modes(model, speed=_speed(args.speed), method=args.method)
-    shapes = _indices(args.shapes, result) if args.shapes else None
+    shapes = _indices(args.shapes, result) if args.shapes is not None else None
     if args.format == "json":
         print(to_json(result.to_dict()))
     elif args.format == "csv":
@@ -636,6 +676,19 @@ def _terminate_as_interrupt():
     return signal.signal(signal.SIGTERM, handler)
 
 
+def _refuse_empty(args) -> None:
+    """An option or argument given as an empty text is an error (never read as 'not given')."""
+    for attr, name in (("model", "MODEL"), ("variant", "--variant"), ("output", "--output"), ("plot", "--plot"),
+                       ("speed", "--speed"), ("scheduler", "--scheduler"), ("connections", "--connections"),
+                       ("speed_range", "--range"), ("stiffness", "--stiffness")):
+        value = getattr(args, attr, None)
+        if isinstance(value, str) and not value.strip():
+            raise RequestError(f"{name}: empty; give a value or leave the option out")
+    for text in getattr(args, "overrides", None) or []:
+        if not text.strip():
+            raise RequestError("--set: empty; expected NAME=VALUE")
+
+
 def _ignore_signals() -> None:
     """SIGINT and SIGTERM ignored from now on (the process is ending)."""
     import threading
@@ -668,6 +721,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command is None:
             return _cmd_none(parser)
+        _refuse_empty(args)
         threads = getattr(args, "threads", None)
         with _threads(threads if threads is not None or args.command == "study" else 1):
             return {"modes": _cmd_modes, "check": _cmd_check, "models": _cmd_models,

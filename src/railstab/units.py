@@ -18,7 +18,7 @@ from functools import lru_cache
 from .errors import ModelError
 
 __all__ = ["DIMENSIONS", "to_si", "parse_quantity", "parse_value", "parse_number", "parse_request_value",
-           "parse_speed", "parse_range", "describe", "dimension_words", "UNITS"]
+           "parse_speed", "parse_range", "describe", "dimension_words", "UNITS", "MIN_SPEED", "MAX_SPEED"]
 
 # name -> (dimensionality as {base: exponent}, SI unit shown in messages)
 DIMENSIONS: dict[str, tuple[dict[str, int], str]] = {
@@ -54,8 +54,11 @@ _PREFIXED = ("m", "g", "s", "N", "Pa", "J", "W", "Hz", "rad")
 #: Largest power a unit may be raised to.
 MAX_POWER = 4
 
-_NUMBER = re.compile(r"\s*([+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)")
-_FACTOR = re.compile(r"([A-Za-zµ%]+)(?:(?:\^|\*\*)([+-]?\d+))?")
+#: ASCII digits only: other scripts' digits ("١٢٣", full-width "１２３") are refused, not read as 123.
+_NUMBER = re.compile(r"[ \t]*([+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?)")
+_FACTOR = re.compile(r"([A-Za-zµ%]+)(?:(?:\^|\*\*)([+-]?[0-9]+))?")
+#: Slowest and fastest speeds an analysis takes, m/s.
+MIN_SPEED, MAX_SPEED = 1e-6, 1e5
 
 
 def _unit(symbol: str):
@@ -79,6 +82,9 @@ def _grammar(text: str):
         raise ValueError(f"a leading zero in {m.group(1)!r}: write {m.group(1).lstrip('+-').lstrip('0') or '0'} "
                          "or use a decimal point (0.22), nothing is read as octal or grouped")
     value = float(m.group(1))
+    mantissa = re.split("[eE]", m.group(1))[0]
+    if value == 0.0 and re.search("[1-9]", mantissa):
+        raise ValueError(f"{m.group(1)} is too small for floating point (it would be read as 0)")
     rest = text[m.end():].strip()
     factors: list[tuple[str, int]] = []
     sign = 1
@@ -276,7 +282,10 @@ def parse_request_value(value, what: str, dimension: str | None = None):
                                f"({exc})") from None
     if isinstance(value, bool) or not isinstance(value, (int, float)) and not hasattr(value, "__float__"):
         raise RequestError(f"{what}: expected a number, got {value!r}")
-    return float(value), None
+    try:
+        return float(value), None
+    except (OverflowError, TypeError, ValueError):
+        raise RequestError(f"{what}: expected a finite number, got one too large or not a real number") from None
 
 
 def dimension_words(dims) -> str:
@@ -297,6 +306,8 @@ def parse_speed(value, what: str = "speed") -> float:
     v = parse_number(value, what, "speed")
     if not (math.isfinite(v) and v > 0):
         raise RequestError(f"{what}: the speed must be positive (a number of m/s or a speed with units), got {value!r}")
+    if not MIN_SPEED <= v <= MAX_SPEED:
+        raise RequestError(f"{what}: the speed must be between {MIN_SPEED:g} and {MAX_SPEED:g} m/s, got {v:g} m/s")
     return v
 
 

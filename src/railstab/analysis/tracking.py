@@ -185,9 +185,24 @@ class Sweep:
         cmap = plt.get_cmap("tab20")
         return [cmap(j % 20) for j in range(len(self.labels))]
 
+    def _mode_numbers(self, modes) -> list[int]:
+        """Mode numbers (1-based, as in the tables), checked: each an integer from 1 to the number of modes."""
+        n = len(self.labels)
+        if isinstance(modes, (str, bytes)) or not hasattr(modes, "__iter__"):
+            raise RequestError(f"modes: expected a list of mode numbers from 1 to {n}, got {modes!r}")
+        out = list(modes)
+        for m in out:
+            if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or not 1 <= m <= n:
+                raise RequestError(f"modes: expected mode numbers from 1 to {n} (1-based), got {m!r}")
+        return [int(m) for m in out]
+
     def light_modes(self, limit: float = 0.5, count: int = 10) -> list[int]:
         """Numbers of the modes whose damping ratio drops below ``limit`` somewhere (at most
         ``count``, least damped first); the 6 least damped if there are none."""
+        if isinstance(limit, bool) or not isinstance(limit, (int, float, np.floating)) or not math.isfinite(limit):
+            raise RequestError(f"limit: expected a finite damping ratio, got {limit!r}")
+        if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+            raise RequestError(f"count: expected a number of modes, 1 or more, got {count!r}")
         with np.errstate(all="ignore"):
             least = np.nanmin(np.where(np.isfinite(self.damping_ratio), self.damping_ratio, np.inf), axis=0)
         order = np.argsort(least, kind="stable")
@@ -202,7 +217,7 @@ class Sweep:
             _, ax = plt.subplots(figsize=(7, 4.5))
         kmh = self.speeds * 3.6
         cols = self._colors()
-        for j in (m - 1 for m in (modes or self.light_modes())):
+        for j in (m - 1 for m in (self.light_modes() if modes is None else self._mode_numbers(modes))):
             ax.plot(kmh, self.eigenvalues[:, j].real, color=cols[j], lw=1.4, label=f"{j + 1}: {self.labels[j]}")
         ax.axhline(0.0, color="k", lw=0.8)
         ax.set_xlabel("speed (km/h)")
@@ -236,8 +251,7 @@ class Sweep:
         ax_f = fig.add_subplot(gs[1, 1], sharex=ax_z)
         from matplotlib.colors import Normalize
 
-        if modes is None:
-            modes = self.light_modes()
+        modes = self.light_modes() if modes is None else self._mode_numbers(modes)
         kmh = self.speeds * 3.6
         norm = Normalize(vmin=kmh.min(), vmax=kmh.max())
         cols = self._colors()
@@ -272,6 +286,23 @@ class Sweep:
         return fig
 
 
+def _speeds(speeds) -> np.ndarray:
+    """The speeds of a sweep as a 1-D float array (m/s); texts with units are converted."""
+    from ..units import parse_speed
+
+    if isinstance(speeds, (str, bytes, set, dict)) or not hasattr(speeds, "__len__"):
+        raise RequestError(f"the speeds of a sweep: expected a sequence of speeds (m/s or texts with units), "
+                           f"got {speeds!r}")
+    items = list(speeds) if not isinstance(speeds, np.ndarray) else None
+    if items is not None and any(isinstance(x, str) for x in items):
+        return np.array([parse_speed(x, "speed") for x in items], dtype=float)
+    arr = np.asarray(speeds)
+    if arr.ndim != 1 or arr.dtype.kind not in "iuf":
+        raise RequestError(f"the speeds of a sweep: expected a 1-D sequence of real speeds, got an array of shape "
+                           f"{arr.shape} and type {arr.dtype}")
+    return arr.astype(float)
+
+
 def sweep(model: Model | str, speeds, method: str = "nullspace", variant: str | None = None, overrides=(),
           progress=None) -> Sweep:
     """All physical eigenvalues over a speed grid, each mode tracked from speed to speed.
@@ -295,7 +326,9 @@ def sweep(model: Model | str, speeds, method: str = "nullspace", variant: str | 
     """
     if not isinstance(model, Model):
         model = load_model(model, variant=variant, overrides=overrides)
-    v = np.asarray(speeds, dtype=float).reshape(-1)
+    v = _speeds(speeds)
+    if progress is not None and not callable(progress):
+        raise RequestError(f"progress: expected a callable progress(done, total), got {progress!r}")
     if v.size == 0:
         raise RequestError("the sweep needs at least one speed")
     if np.any(np.diff(v) <= 0):

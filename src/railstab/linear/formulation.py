@@ -44,6 +44,7 @@ import scipy.linalg as sla
 from scipy.linalg import lapack
 
 from ..errors import RailstabWarning, RequestError
+from ..units import MAX_SPEED, MIN_SPEED
 from .eigen import eigvals_stack
 
 __all__ = [
@@ -70,7 +71,6 @@ ZERO_DOUBT = 1e3
 METHODS = ("projector", "nullspace")
 
 #: Accepted speeds, m/s (creep terms scale with 1/V).
-MIN_SPEED, MAX_SPEED = 1e-6, 1e5
 
 
 def check_speeds(speeds) -> np.ndarray:
@@ -81,10 +81,13 @@ def check_speeds(speeds) -> np.ndarray:
     RequestError
         For a speed outside that range.
     """
-    v = np.asarray(speeds, dtype=float).reshape(-1)
+    try:
+        v = np.asarray(speeds, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise RequestError(f"the speeds must be numbers (m/s), got {speeds!r}") from None
     if not ((v >= MIN_SPEED) & (v <= MAX_SPEED)).all():
-        bad = v[~((v >= MIN_SPEED) & (v <= MAX_SPEED))][0]
-        raise RequestError(f"the speed must be between {MIN_SPEED:g} and {MAX_SPEED:g} m/s, got {bad!r}")
+        bad = float(v[~((v >= MIN_SPEED) & (v <= MAX_SPEED))][0])
+        raise RequestError(f"the speed must be between {MIN_SPEED:g} and {MAX_SPEED:g} m/s, got {bad:g} m/s")
     return v
 
 

@@ -8,6 +8,8 @@ so they are checked exactly like the file itself.
 from __future__ import annotations
 
 import fnmatch
+import os
+import re
 import stat
 import tomllib
 from importlib import resources
@@ -18,7 +20,7 @@ from ..errors import ModelError
 from .checks import check_keys, suggest
 
 __all__ = ["bundled_models", "bundled_names", "read_source", "read_source_text", "parse_source_text", "parse_override", "apply_override", "apply_variant", "copy_tree",
-           "TOP_KEYS", "LISTS", "check_depth", "MAX_DEPTH"]
+           "TOP_KEYS", "LISTS", "check_depth", "check_overrides", "MAX_DEPTH"]
 
 TOP_KEYS = ("model", "parameters", "bodies", "wheelsets", "connections", "constraints", "variants")
 _VARIANT_KEYS = ("description", "set")
@@ -60,6 +62,10 @@ def read_source(source: str | Path) -> tuple[dict, str]:
 def read_source_text(source: str | Path) -> tuple[str, str]:
     """The text of a model file or bundled model, and the label its messages use (a study reads
     it once and hashes it, so that its workers and its fingerprint see the same content)."""
+    if not isinstance(source, (str, os.PathLike)) or not str(source).strip():
+        raise ModelError(f"expected a model file or a bundled model's name, got {source!r}", "model")
+    if str(source).endswith(("/", os.sep)):
+        raise ModelError("a model file's name does not end with a slash (this names a folder)", str(source))
     path = Path(source)
     if path.suffix != ".toml" and not path.exists():
         names = bundled_names()
@@ -98,8 +104,26 @@ def parse_source_text(text: str, label: str) -> dict:
         raise ModelError(f"malformed TOML: {exc}", label) from None
     except RecursionError:
         raise ModelError(f"tables or arrays nested too deeply (at most {MAX_DEPTH} levels)", label) from None
+    except ValueError as exc:     # e.g. an integer of thousands of digits
+        raise ModelError(f"malformed TOML: {exc}", label) from None
     check_depth(data, label)
+    _check_underflow(text, label)
     return data
+
+
+#: A decimal number with an exponent (TOML reads one below about 1e-324 as 0 without a word).
+_EXPONENT_NUMBER = re.compile(r"(?<![\w.])[+-]?([0-9][0-9_]*(?:\.[0-9_]*)?)[eE]([+-]?[0-9_]+)")
+
+
+def _check_underflow(text: str, label: str) -> None:
+    """Refuse a number that is not zero but too small for floating point (read as 0 otherwise)."""
+    for line_no, line in enumerate(text.splitlines(), start=1):
+        code = line.split("#", 1)[0]
+        for m in _EXPONENT_NUMBER.finditer(code):
+            mantissa = m.group(1).replace("_", "")
+            if re.search("[1-9]", mantissa) and float(m.group(0).replace("_", "")) == 0.0:
+                raise ModelError(f"{m.group(0)} (line {line_no}) is too small for floating point: it would be read "
+                                 "as 0", label)
 
 
 def check_depth(data, source: str) -> None:
@@ -130,12 +154,36 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise ModelError(f"expected NAME=VALUE, got {text!r}", "--set")
     try:
         parsed = tomllib.loads(f"v = {value}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, ValueError):    # not TOML (or an integer of thousands of digits): a string
         parsed = value
     except RecursionError:
         raise ModelError(f"{name}: a value nested too deeply (at most {MAX_DEPTH} levels)", "--set") from None
+    if isinstance(parsed, float) and parsed == 0.0 and re.search("[1-9]", re.split("[eE]", value)[0]):
+        raise ModelError(f"{name}: {value} is too small for floating point (it would be read as 0)", "--set")
     check_depth(parsed, f"--set {name}")
     return name, parsed
+
+
+def check_overrides(overrides) -> list[tuple[str, Any]]:
+    """Overrides as a list of (name, value) pairs, each name a non-empty text.
+
+    Raises
+    ------
+    ModelError
+        For anything else (a bare string, a dict, pairs of another length, a name that is not text).
+    """
+    if isinstance(overrides, (str, bytes, dict)) or not hasattr(overrides, "__iter__"):
+        raise ModelError(f"overrides: expected a list of (name, value) pairs, got {overrides!r}", "--set")
+    out = []
+    for item in overrides:
+        if isinstance(item, (str, bytes)) or not hasattr(item, "__len__") or len(item) != 2:
+            raise ModelError(f"overrides: expected (name, value) pairs, got {item!r} (use parse_override for "
+                             "'NAME=VALUE' texts)", "--set")
+        name, value = item
+        if not isinstance(name, str) or not name.strip():
+            raise ModelError(f"overrides: a name must be a non-empty text, got {name!r}", "--set")
+        out.append((name, value))
+    return out
 
 
 def apply_override(raw: dict, path: str, value: Any, origin: str) -> list[str]:
@@ -177,6 +225,9 @@ def apply_override(raw: dict, path: str, value: Any, origin: str) -> list[str]:
                                      origin, path)
                 if last:
                     raise ModelError("a key path must end at a key, not at a named entry", origin, path)
+                if i + 1 == len(segs) - 1 and segs[-1] == "name":
+                    raise ModelError("the name of an entry identifies it and cannot be set by a key path", origin,
+                                     path)
                 new_nodes.extend((e, f"{where}[{e.get('name')}]") for e in hits)
             elif isinstance(node, dict):
                 here = f"{where}.{seg}" if where else seg

@@ -21,7 +21,8 @@ from ..errors import ModelError, RailstabWarning
 from ..mechanics.elements import Body, Vehicle
 from ..mechanics.kinematics import GROUND
 from .checks import check_keys
-from .files import LISTS, TOP_KEYS, apply_override, apply_variant, check_depth, copy_tree, read_source
+from .files import (LISTS, TOP_KEYS, apply_override, apply_variant, check_depth, check_overrides, copy_tree,
+                    read_source)
 from .schema import (MODEL_KEYS, NAME_RE, Resolver, validate_body, validate_connection,
                      validate_constraint, validate_wheelset)
 
@@ -123,8 +124,11 @@ def model_from_dict(raw: Mapping, source: str = "<model>", variant: str | None =
     """
     # the file as read is kept in the model (for with_overrides); a model's own raw is never
     # changed, so rebuilding from it needs no second copy
+    if not isinstance(raw, Mapping):
+        raise ModelError(f"expected a model: a table of TOML data (a dict), got {type(raw).__name__}", str(source))
     if not _pristine:
         check_depth(raw, source)
+    overrides = check_overrides(overrides)
     original = raw if _pristine else copy_tree(dict(raw))
     data = copy_tree(dict(raw))
     check_keys(data, TOP_KEYS, source, "")
@@ -134,13 +138,15 @@ def model_from_dict(raw: Mapping, source: str = "<model>", variant: str | None =
     for k in ("model", "parameters", "variants"):
         if k in data and not isinstance(data[k], dict):
             raise ModelError("expected a table", source, k)
+    if variant is not None and (not isinstance(variant, str) or not variant.strip()):
+        raise ModelError(f"expected the name of a variant (or 'none'), got {variant!r}", source, "--variant")
     if variant is None:
         dv = data.get("model", {}).get("default_variant")
         if dv is not None and not isinstance(dv, str):
             raise ModelError("expected the name of a variant", source, "model.default_variant")
         variant = dv
     origins: list[tuple[str, str]] = []   # (key assigned, who assigned it), for error messages
-    if variant and variant.lower() != "none":
+    if variant and variant != "none":
         origins += apply_variant(data, variant, source)
     elif variant:
         variant = None
@@ -156,8 +162,9 @@ def model_from_dict(raw: Mapping, source: str = "<model>", variant: str | None =
             # the override or variant that set the key, or a parameter the key's value went through
             through = {f"parameters.{name}" for name, _ in references.get(exc.key, [])}
             for key, origin in reversed(origins):
-                if exc.key == key or exc.key.startswith((key + ".", key + "[")) or key in through:
-                    via = f" (through {key})" if key in through and exc.key != key else ""
+                if exc.key == key or exc.key.startswith((key + ".", key + "[")) or key in through or \
+                        key.startswith(exc.key + "."):      # a key the --set wrote inside the table refused
+                    via = f" (through {key})" if key in through and exc.key != key and "through" not in exc.message else ""
                     raise ModelError(exc.message + via, f"{origin} (in {source})", exc.key) from None
         raise
 
@@ -167,9 +174,12 @@ def _validate(data: dict, original: dict, source: str, variant: str | None, orig
 
     meta = data.get("model", {})
     check_keys(meta, MODEL_KEYS, source, "model")
+    for key in ("name", "description", "source"):
+        if key in meta and not isinstance(meta[key], str):
+            raise ModelError(f"expected a text (a TOML string), got {meta[key]!r}", source, f"model.{key}")
     params = data.get("parameters", {})
     for k in params:
-        if not NAME_RE.match(k):
+        if not isinstance(k, str) or not NAME_RE.match(k):
             raise ModelError(f"parameter name {k!r} may use letters, digits, '_', '-' and '+' only",
                              source, f"parameters.{k}")
     res = Resolver(params, source, references)
@@ -202,6 +212,10 @@ def _validate(data: dict, original: dict, source: str, variant: str | None, orig
     coords = [f"{b.name}.{d}" for b in bodies for d in b.dofs]
     constraints = [validate_constraint(e, res, coords, source, f"constraints[{e.get('name', i)}]")
                    for i, e in enumerate(data.get("constraints", []))]
+    knames = [c.name for c in constraints]
+    for n in knames:
+        if knames.count(n) > 1:
+            raise ModelError(f"two constraints are named {n!r}", source, "constraints")
     linked = {b for c in connections for b in c.between}
     linked |= {t.split(".")[0] for c in constraints for t in c.terms}
     for b in bodies:
@@ -248,4 +262,4 @@ def load_model(source: str | Path, variant: str | None = None,
     ['ws.x', 'ws.y']
     """
     raw, label = read_source(source)
-    return model_from_dict(raw, source=label, variant=variant, overrides=list(overrides))
+    return model_from_dict(raw, source=label, variant=variant, overrides=check_overrides(overrides))

@@ -89,12 +89,15 @@ class Resolver:
         try:
             v = to_si(leaf, dimension, source=self.source, key=where)
         except ModelError as exc:
+            message = exc.message
             if isinstance(leaf, str):
                 close = difflib.get_close_matches(leaf.strip().lstrip("-"), list(self.params), n=1, cutoff=0.6)
                 if close and not any(c.isdigit() for c in leaf):
-                    raise ModelError(f"{exc.message}; no parameter is named {leaf.strip()!r} either; "
-                                     f"did you mean {close[0]!r}?", self.source, where) from None
-            raise
+                    message += f"; no parameter is named {leaf.strip()!r} either; did you mean {close[0]!r}?"
+            if refs:      # the value came through parameters: the key that uses them is the culprit
+                chain = " -> ".join(name for name, _ in refs)
+                raise ModelError(f"{message} (the value of {where}, through {chain})", self.source, key) from None
+            raise ModelError(message, self.source, where) from None
         return -v if sign < 0 else v
 
     def _follow(self, value: Any, key: str, refs: list | None = None) -> tuple[Any, str, float]:
@@ -135,8 +138,14 @@ class Resolver:
                 hint = f"; did you mean the parameter {close[0]!r}?" if close and not any(c.isdigit() for c in leaf) else ""
                 raise ModelError(f"expected a number, a quantity with units or the name of another parameter, "
                                  f"got {leaf!r} ({exc}){hint}", self.source, where) from None
-        elif not math.isfinite(float(leaf)):
-            raise ModelError(f"expected a finite number, got {leaf!r}", self.source, where)
+        else:
+            try:
+                finite = math.isfinite(float(leaf))
+            except OverflowError:
+                finite = False
+            if not finite:
+                shown = f"{leaf!r}" if len(repr(leaf)) < 40 else f"a number of {len(str(leaf))} digits"
+                raise ModelError(f"expected a finite number, got {shown}", self.source, where)
 
 
 def _table(value, source, key) -> dict:

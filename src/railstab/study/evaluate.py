@@ -222,10 +222,9 @@ class CriticalSpeeds(Evaluator):
     floats = ("critical_speed", "frequency_hz")
 
     def check(self) -> None:
-        if not 0 < self.tol < 0.1:
-            raise RequestError(f"--tol: expected a tolerance between 0 and 0.1, got {self.tol!r}")
         check_verify(self.verify, "--verify")
-        self.vmin, self.vmax = check_range(float(self.vmin), float(self.vmax), self.tol)
+        self.vmin, self.vmax = check_range(self.vmin, self.vmax, self.tol)
+        self.tol = float(self.tol)
 
     def fingerprint(self) -> list:
         return ["critical_speed", self.vmin, self.vmax, self.tol, self.verify]

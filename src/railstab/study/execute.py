@@ -123,6 +123,9 @@ class ModelSource:
         """The text of a model file or bundled model (:func:`railstab.model.files.read_source_text`)."""
         if isinstance(source, ModelSource):
             return source
+        if not isinstance(source, (str, os.PathLike)):
+            raise RequestError(f"a study's model is a model file or a bundled model's name (its workers read it), "
+                               f"got {type(source).__name__}; with a loaded model, give its file and its overrides")
         from ..model.files import read_source_text
 
         return cls(*read_source_text(source))

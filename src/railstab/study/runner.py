@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ModelError, RailstabWarning, RequestError
+from ..model.files import check_overrides
 from ..resources import cores
 from .evaluate import CriticalSpeeds, Evaluator, path_note
 from .execute import ModelSource, base_model, evaluate_chunk, executor
@@ -213,6 +214,28 @@ def _path_count(note: str, fast_points: int, computed: int) -> str:
             "one: values the model might refuse, another rank of L, or a failed batch)")
 
 
+def _check_points(names, points):
+    """The names (texts) and the points as a (P, d) float array, one column per name."""
+    if isinstance(names, str) or not hasattr(names, "__iter__"):
+        raise RequestError(f"names: expected a list of parameter names or key paths, got {names!r}")
+    names = list(names)
+    if not names or not all(isinstance(n, str) and n.strip() for n in names):
+        raise RequestError(f"names: expected non-empty texts, got {names!r}")
+    try:
+        arr = np.asarray(points)
+    except (TypeError, ValueError):
+        raise RequestError("points: expected an array of numbers, one row per point") from None
+    if arr.dtype.kind not in "iuf" or arr.ndim > 2:
+        raise RequestError(f"points: expected real numbers in rows (points x {len(names)}), got an array of type "
+                           f"{arr.dtype} and shape {arr.shape}")
+    arr = np.atleast_2d(arr.astype(float))
+    if arr.shape[1] != len(names):
+        raise RequestError(f"points: each point needs one value per name ({len(names)}), got {arr.shape[1]}")
+    if not np.isfinite(arr).all():
+        raise RequestError("points: every value must be finite")
+    return names, arr
+
+
 #: More local processes than this many per core are refused (each point would wait for a core).
 MAX_WORKERS_PER_CORE = 4
 
@@ -264,8 +287,9 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float | None =
         Parameters or key paths, one per column of ``points``.
     points : ndarray (P, d)
         SI values.
-    vmin, vmax : float
-        Speed range of the critical-speed search, m/s (the default evaluator).
+    vmin, vmax : float or str
+        Speed range of the critical-speed search, m/s or texts with units (the default
+        evaluator; default 1 and 100 m/s, as on the command line).
     variant : str, optional
         A variant of the model file's ``[variants]`` (when workers load ``source``).
     overrides : iterable of (str, value)
@@ -310,11 +334,19 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float | None =
     -------
     Study
     """
-    ev = evaluator if evaluator is not None else CriticalSpeeds(vmin, vmax, tol, verify)
+    if evaluator is not None and not isinstance(evaluator, Evaluator):
+        raise RequestError(f"evaluator: expected an Evaluator (CriticalSpeeds, LeastDamping, ...), got {evaluator!r}")
+    ev = evaluator if evaluator is not None else CriticalSpeeds(1.0 if vmin is None else vmin,
+                                                                100.0 if vmax is None else vmax, tol, verify)
     ev.check()
-    points = np.atleast_2d(np.asarray(points, dtype=float))
-    if points.shape[1] != len(names):
-        raise RequestError("each point needs one value per parameter")
+    names, points = _check_points(names, points)
+    overrides = check_overrides(overrides)
+    if progress is not None and not callable(progress):
+        raise RequestError(f"progress: expected a callable progress(done, total), got {progress!r}")
+    if output is not None and not isinstance(output, (str, os.PathLike)):
+        raise RequestError(f"output: expected a file name (.csv or .parquet), got {output!r}")
+    if resume and output is None:
+        raise RequestError("resume needs an output file (--output) to continue")
     if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
         raise RequestError(f"--chunk: expected a number of points, 1 or more, got {chunk!r}")
     if workers is not None:

@@ -24,6 +24,10 @@ from .engine import SearchSettings, SystemSearch, search
 __all__ = ["CriticalSpeedSolver", "critical_speed", "check_range", "check_verify", "label_results"]
 
 
+#: Smallest relative tolerance of a critical speed (below it the eigenvalues' round-off decides).
+MIN_TOL = 1e-12
+
+
 def check_range(vmin, vmax, tol) -> tuple[float, float]:
     """The speed range in m/s (strings with units accepted), checked with the tolerance.
 
@@ -34,14 +38,18 @@ def check_range(vmin, vmax, tol) -> tuple[float, float]:
         MIN_SPEED to MAX_SPEED, or a tolerance outside (0, 0.1).
     """
     for name, v in (("vmin", vmin), ("vmax", vmax)):
-        if not isinstance(v, str) and not (isinstance(v, (int, float)) and not isinstance(v, bool)
-                                           and math.isfinite(v) and v > 0):
-            raise RequestError(f"the speed range needs positive finite speeds; {name} = {v!r}")
-    lo, hi = parse_speed(vmin, "vmin"), parse_speed(vmax, "vmax")
+        if isinstance(v, bool) or not isinstance(v, (str, int, float, np.integer, np.floating)) and not (
+                isinstance(v, np.ndarray) and v.ndim == 0 and v.dtype.kind in "if"):
+            raise RequestError(f"the speed range needs positive finite speeds (m/s, or strings with units); "
+                               f"{name} = {v!r}")
+    lo, hi = parse_speed(vmin if isinstance(vmin, str) else float(vmin), "vmin"), \
+        parse_speed(vmax if isinstance(vmax, str) else float(vmax), "vmax")
     if not lo < hi:
         raise RequestError(f"the speed range is empty: {lo:g} m/s is not below {hi:g} m/s")
-    if not (isinstance(tol, (int, float)) and 0 < tol < 0.1):
-        raise RequestError(f"the tolerance must be between 0 and 0.1, got {tol!r}")
+    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.integer, np.floating)) or not MIN_TOL <= tol < 0.1:
+        raise RequestError(f"the tolerance (--tol) must be from {MIN_TOL:g} to below 0.1 (relative), got {tol!r}"
+                           + (": below that, round-off of the eigenvalues decides, not the search" if
+                              isinstance(tol, (int, float)) and 0 < tol < MIN_TOL else ""))
     if lo < MIN_SPEED or hi > MAX_SPEED:
         raise RequestError(f"the speed range must lie within {MIN_SPEED:g} to {MAX_SPEED:g} m/s, "
                            f"got {lo:g} to {hi:g}")
