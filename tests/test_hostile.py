@@ -24,6 +24,15 @@ from railstab import load_model, modes
 from railstab.errors import RailstabError, RequestError
 from railstab.study import grid_points, parse_vary, run_study
 
+@pytest.fixture(autouse=True)
+def two_gigabytes(monkeypatch):
+    """A memory budget of 2 GB whatever the machine, so that the refusals by estimate are the same
+    on every machine (and a machine with much memory does not start the work)."""
+    import railstab.resources
+
+    monkeypatch.setattr(railstab.resources, "memory_budget", lambda: 2 * 10**9)
+
+
 WHEELSET = (Path(__file__).parents[1] / "src" / "railstab" / "models" / "wheelset.toml").read_text()
 
 
@@ -128,6 +137,48 @@ FILE_CASES = [
      "only slow the study down"),
     ("resume-and-overwrite", [], ["study", "--vary", "lateral_stiffness=1e6:2e6:3", "--output", "x.csv", "--resume",
                                   "--overwrite"], 2, "give one"),
+    # second round (a fuzzing pass after the first fixes)
+    ("arabic-digits", [(MASS, 'mass = "\u0661\u0660\u0662\u0662 kg"')], ["modes"], 2, "expected a mass (kg)"),
+    ("arabic-digits-speed", [], ["modes", "--speed", "\u0661\u0662\u0663"], 2, "--speed"),
+    ("fullwidth-digits-steps", [], ["sweep", "--steps", "\uff11\uff10"], 2, "digits 0-9"),
+    ("underflow-file", [("conicity = 0.15 ", "conicity = 1e-400 ")], ["modes"], 2, "too small for floating point"),
+    ("underflow-set", [], ["modes", "--set", "lateral_stiffness=1e-400"], 2, "too small for floating point"),
+    ("underflow-quantity", [], ["modes", "--set", "lateral_stiffness=1e-400 N/m"], 2, "too small for floating point"),
+    ("integer-400-digits", [], ["check", "--set", "lateral_stiffness=" + "1" * 400], 2, "a number of 400 digits"),
+    ("integer-5000-digits", [], ["check", "--set", "lateral_stiffness=" + "1" * 5000], 2, "parameters.lateral_stiffness"),
+    ("integer-5000-digits-file", [(LAT, "lateral_stiffness = " + "1" * 5000)], ["check"], 2, "malformed TOML"),
+    ("tol-below-round-off", [], ["critical-speed", "--tol", "1e-16"], 2, "--tol"),
+    ("tol-nan", [], ["critical-speed", "--tol", "nan"], 2, "--tol"),
+    ("speed-too-high", [], ["modes", "--speed", "1e308"], 2, "--speed: the speed must be between"),
+    ("damping-speed-too-high", [], ["study", "--vary", "lateral_stiffness=1e6:2e6:3", "--quantity", "damping",
+                                    "--speed", "1e308"], 2, "--speed: the speed must be between"),
+    ("check-speed-too-high", [], ["check", "--speed", "1e308"], 2, "--speed: the speed must be between"),
+    ("mass-out-of-range", [], ["critical-speed", "--set", "wheelsets.ws.mass=1e300 kg"], 2, "physical range"),
+    ("empty-directions", [], ["limit", "--directions", ""], 2, "--directions"),
+    ("empty-direction-entry", [], ["limit", "--directions", ","], 2, "--directions"),
+    ("empty-variant-entry", [], ["compare", "--variants", "none,"], 2, "--variants"),
+    ("repeated-variant", [], ["compare", "--variants", "none,none"], 2, "given twice"),
+    ("empty-parameters", [], ["sensitivity", "--parameters", ""], 2, "--parameters"),
+    ("empty-variant", [], ["modes", "--variant", ""], 2, "--variant"),
+    ("empty-output", [], ["study", "--vary", "lateral_stiffness=1e6:2e6:3", "--output", ""], 2, "--output: empty"),
+    ("limit-mode-without-plot", [], ["limit", "--mode", "99"], 2, "--plot"),
+    ("vary-a-list", [], ["study", "--vary", "wheelsets.ws.dofs=1:2:3"], 2, "not a number of the model"),
+    ("vary-rigid", [], ["study", "--vary", "connections.suspension.rigid=1:2:3"], 2, "not a number of the model"),
+    ("vary-a-name", [], ["study", "--vary", "wheelsets.ws.name=1:2:3"], 2, "cannot be set by a key path"),
+    ("sample-the-title", [], ["study", "--sample", "model.name~uniform(1,2)"], 2, "not a number of the model"),
+    ("vary-unused-parameter", [("[parameters]\n", "[parameters]\nunused = 5\n")], ["study", "--vary", "unused=1:2:2"],
+     2, "used nowhere"),
+    ("set-a-name", [], ["modes", "--set", "wheelsets.ws.name=ws2"], 2, "cannot be set by a key path"),
+    ("set-a-table-as-title", [], ["modes", "--set", "model.name={a=1}"], 2, "expected a text"),
+    ("set-parameter-of-another-dimension", [], ["modes", "--set", "lateral_stiffness=yaw_stiffness"], 2,
+     "--set lateral_stiffness (in "),
+    ("set-unknown-direction", [], ["modes", "--set", "connections.suspension.stiffness.z=1"], 2,
+     "--set connections.suspension.stiffness.z (in "),
+    ("duplicate-constraints", [("[[connections]]", '[[constraints]]\nname = "c1"\nterms = { "ws.x" = 1.0 }\n'
+                                                   '[[constraints]]\nname = "c1"\nterms = { "ws.y" = 1.0 }\n'
+                                                   '[[connections]]')], ["modes"], 2, "two constraints are named"),
+    ("non-ascii-name", [('name = "ws"', 'name = "k\u00f6rper"'), ('"ws", "ground"', '"k\u00f6rper", "ground"')],
+     ["modes"], 2, "ASCII letters"),
 ]
 
 
@@ -141,12 +192,15 @@ def test_catalogue(tmp_path, cli, monkeypatch, edits, argv, status, fragment):
         path = wheelset_file(tmp_path, append="\n[extra]\nx = " + "[" * 2000 + "]" * 2000 + "\n")
     else:
         path = wheelset_file(tmp_path, replace=edits)
-    code, out, err = cli(argv[0], path, *argv[1:])
+    if argv[0] == "limit":           # a model with elastic connections to make rigid
+        code, out, err = cli(argv[0], "paper-18-100", "--variant", "SF", "--connections", "axlebox-*", *argv[1:])
+    else:
+        code, out, err = cli(argv[0], path, *argv[1:])
     assert code == status, (code, err)
     assert fragment in err, err
     if status == 2:
         assert "internal error" not in err and "Traceback" not in err
-        assert err.startswith("railstab: error:")
+        assert "railstab: error:" in err          # after argparse's usage line, for its own errors
 
 
 def test_chains_of_any_length_are_followed(tmp_path, cli):
@@ -414,3 +468,155 @@ def test_any_sequence_of_interrupts_ends_a_pooled_study_promptly(tmp_path, signa
     assert not any(_alive(c) for c in children), "workers outlived the study"
     kept = _check_rows(out)
     assert kept > 40
+
+
+# ----------------------------------------------------------------------------- second round: files, streams, API
+def test_an_empty_model_argument_or_a_folder_path_is_refused(cli, tmp_path):
+    code, _, err = cli("modes", "")
+    assert code == 2 and "MODEL: empty" in err, err
+    code, _, err = cli("modes", str(wheelset_file(tmp_path)) + "/")
+    assert code == 2 and "slash" in err, err
+    code, _, err = cli("modes", "paper-18-100", "--variant", "NONE")     # 'none' is exact, as every variant name
+    assert code == 2 and "no variant 'NONE'" in err, err
+
+
+def test_a_huge_model_is_refused_by_its_memory_estimate_before_any_work(tmp_path, cli):
+    text = WHEELSET + "".join(f'[[bodies]]\nname = "b{i}"\nmass = 100\nyaw_inertia = 10\n[[connections]]\n'
+                              f'name = "c{i}"\nbetween = ["b{i}", "ground"]\n'
+                              "stiffness = { x = 1e6, y = 1e6, yaw = 1e6 }\n" for i in range(1000))
+    path = tmp_path / "big.toml"
+    path.write_text(text)
+    code, _, err = cli("check", path)
+    assert code == 2 and "a model of 3004 coordinates" in err and "would need about" in err, err
+
+
+def test_a_device_as_study_output_is_refused(tmp_path, cli, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "full.csv").symlink_to("/dev/null")
+    code, _, err = cli("study", "wheelset", "--vary", "lateral_stiffness=1e6:2e6:2", "--range", "1:60",
+                       "--output", "full.csv")
+    assert code == 2 and "not a regular file" in err, err
+
+
+def test_a_full_disk_during_a_study_is_an_input_error_and_keeps_the_rows_written(tmp_path, monkeypatch):
+    import errno
+
+    import railstab.study.runner as runner
+
+    calls = {"n": 0}
+    real = os.fsync
+
+    def fsync(fd):
+        calls["n"] += 1
+        if calls["n"] > 2:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(fd)
+
+    monkeypatch.setattr(runner.os, "fsync", fsync)
+    out = tmp_path / "s.csv"
+    pts = grid_points([parse_vary("lateral_stiffness=1e6:4e6:8")])
+    with pytest.raises(RequestError, match="cannot be written .No space left on device"):
+        run_study("wheelset", ["lateral_stiffness"], pts, 1.0, 60.0, output=out, chunk=2)
+    monkeypatch.setattr(runner.os, "fsync", real)
+    assert len(_rows(out)) >= 4
+    st = run_study("wheelset", ["lateral_stiffness"], pts, 1.0, 60.0, output=out, chunk=2, resume=True)
+    assert sorted(int(r["point"]) for r in _rows(out)) == list(range(8)) and st.evaluated <= 4
+
+
+@pytest.mark.parametrize("redirect", ["> /dev/full", ">&-"], ids=["full", "closed"])
+def test_results_that_cannot_reach_standard_output_give_exit_2(redirect):
+    proc = subprocess.run(["bash", "-c", f"{sys.executable} -m railstab modes wheelset {redirect}"],
+                          capture_output=False, stderr=subprocess.PIPE, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert "cannot write the results to standard output" in proc.stderr
+    assert "Traceback" not in proc.stderr and "Exception ignored" not in proc.stderr
+
+
+API_ERRORS = [
+    ("modes-none", lambda: modes(None)),
+    ("modes-int", lambda: modes(5)),
+    ("load-int", lambda: load_model(5)),
+    ("variant-int", lambda: modes("wheelset", variant=5)),
+    ("overrides-int", lambda: modes("wheelset", overrides=5)),
+    ("overrides-short-pair", lambda: modes("wheelset", overrides=[("a",)])),
+    ("overrides-dict", lambda: modes("wheelset", overrides={"lateral_stiffness": 1})),
+    ("overrides-text", lambda: modes("wheelset", overrides="ab")),
+    ("overrides-name-int", lambda: modes("wheelset", overrides=[(5, 1)])),
+    ("speed-huge-int", lambda: modes("wheelset", speed=10**400)),
+    ("override-huge-int", lambda: modes("wheelset", overrides=[("lateral_stiffness", 10**400)])),
+    ("dict-none", lambda: __import__("railstab").model_from_dict(None)),
+    ("dict-int", lambda: __import__("railstab").model_from_dict(5)),
+    ("parameter-name-int", lambda: __import__("railstab").model_from_dict(
+        {"bodies": [{"name": "b", "mass": 1, "yaw_inertia": 1}], "parameters": {5: 1}})),
+    ("study-overrides-int", lambda: run_study("wheelset", ["lateral_stiffness"], [[1e6]], 1, 60, overrides=5)),
+    ("study-overrides-text", lambda: run_study("wheelset", ["lateral_stiffness"], [[1e6]], 1, 60, overrides=["a=b"])),
+    ("study-tol-text", lambda: run_study("wheelset", ["lateral_stiffness"], [[1e6]], 1, 60, tol="a")),
+    ("study-output-int", lambda: run_study("wheelset", ["lateral_stiffness"], [[1e6]], 1, 60, output=5)),
+    ("study-name-int", lambda: run_study("wheelset", [5], [[1e6]], 1, 60)),
+    ("study-points-text", lambda: run_study("wheelset", ["lateral_stiffness"], [["a"]], 1, 60)),
+    ("study-points-3d", lambda: run_study("wheelset", ["lateral_stiffness"], np.ones((2, 1, 1)), 1, 60)),
+    ("study-points-complex", lambda: run_study("wheelset", ["lateral_stiffness"], np.array([[1e6 + 1j]]), 1, 60)),
+    ("study-progress-int", lambda: run_study("wheelset", ["lateral_stiffness"], [[1e6]], 1, 60, progress=5)),
+    ("study-resume-without-output", lambda: run_study("wheelset", ["lateral_stiffness"], [[1e6]], 1, 60, resume=True)),
+    ("study-a-loaded-model", lambda: run_study(load_model("wheelset"), ["lateral_stiffness"], [[1e6]], 1, 60)),
+    ("sweep-texts", lambda: __import__("railstab").sweep("wheelset", ["a", "b"])),
+    ("sweep-complex", lambda: __import__("railstab").sweep("wheelset", [1j, 2j])),
+    ("sweep-set", lambda: __import__("railstab").sweep("wheelset", {1, 2})),
+    ("sweep-2d", lambda: __import__("railstab").sweep("wheelset", [[1, 2], [3, 4]])),
+    ("sweep-progress", lambda: __import__("railstab").sweep("wheelset", [10, 20], progress=5)),
+]
+
+
+@pytest.mark.parametrize("call", [c[1] for c in API_ERRORS], ids=[c[0] for c in API_ERRORS])
+def test_api_misuse_raises_railstab_errors(call):
+    with pytest.raises(RailstabError):
+        call()
+
+
+def test_sweep_plots_take_checked_one_based_mode_numbers():
+    from railstab import sweep
+
+    s = sweep("wheelset", ["10 m/s", "20 m/s", "30 m/s"])          # speeds with units, as elsewhere
+    assert np.allclose(s.speeds, [10, 20, 30])
+    for bad in ([99], [0], [-1], "a", [1.5]):
+        with pytest.raises(RequestError, match="mode numbers"):
+            s.plot_real(modes=bad)
+    for kw in (dict(count=-1), dict(count=0), dict(limit=float("nan"))):
+        with pytest.raises(RequestError):
+            s.light_modes(**kw)
+
+
+def test_run_study_defaults_to_the_command_line_range_and_takes_units():
+    a = run_study("wheelset", ["lateral_stiffness"], [[3.646e6]])
+    b = run_study("wheelset", ["lateral_stiffness"], [[3.646e6]], "3.6 km/h", "360 km/h")
+    assert a.speed_range == pytest.approx((1.0, 100.0)) and b.speed_range == pytest.approx((1.0, 100.0))
+    assert a.critical_speeds[0] == b.critical_speeds[0]
+
+
+def test_numpy_scalars_are_speeds():
+    from railstab import critical_speed
+
+    ref = critical_speed("wheelset", 10.0, 100.0).critical_speed
+    for lo in (np.int64(10), np.float32(10.0), np.array(10.0)):
+        assert critical_speed("wheelset", lo, 100.0).critical_speed == ref
+
+
+def test_masses_out_of_range_are_refused_alike_on_the_fast_path_and_rebuilt():
+    from railstab.study import evaluate_points
+
+    pts = [[1022.0], [1e10]]
+    fast = evaluate_points("wheelset", None, (), ["wheelsets.ws.mass"], pts, 1.0, 100.0)
+    slow = evaluate_points("wheelset", None, (), ["wheelsets.ws.mass"], pts, 1.0, 100.0, fast=False)
+    assert [r["status"] for r in fast] == [r["status"] for r in slow]
+    assert fast[0]["status"] == "ok" and "physical range" in fast[1]["status"]
+
+
+def test_a_sensitivity_at_a_parameter_of_zero_is_one_sided_and_agrees_with_a_small_value():
+    from railstab.analysis.sensitivities import sensitivity
+
+    at_zero = sensitivity(load_model("wheelset", overrides=[("lateral_stiffness", 0.0)]), 10.0, 200.0,
+                          parameters=["lateral_stiffness"])
+    near = sensitivity(load_model("wheelset", overrides=[("lateral_stiffness", 1e3)]), 10.0, 200.0,
+                       parameters=["lateral_stiffness"])
+    assert not at_zero.skipped
+    assert at_zero.derivatives["lateral_stiffness"] == pytest.approx(near.derivatives["lateral_stiffness"], rel=1e-3)

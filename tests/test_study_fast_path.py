@@ -383,7 +383,7 @@ def test_a_symmetric_mode_gets_one_label_on_both_paths(tmp_path):
 
 
 def test_eigenvalues_out_of_any_physical_range_are_refused_on_both_paths():
-    pts = [[1e-12], [80.0]]
+    pts = [[1e-8], [80.0]]           # 1e-8 kg*m^2: within the accepted range of inertias, but absurd
     fast = evaluate_points("wheelset", None, (), ["wheelsets.ws.spin_inertia"], pts, 1.0, 100.0)
     slow = evaluate_points("wheelset", None, (), ["wheelsets.ws.spin_inertia"], pts, 1.0, 100.0, fast=False)
     for a, b in zip(fast, slow):

@@ -38,6 +38,26 @@ _ASCII = str.maketrans({"±": "+-", "γ": "gamma", "θ": "theta", "λ": "lambda"
 _CONTROLS = {c: f"\\x{c:02x}" for c in [*range(0x00, 0x09), *range(0x0b, 0x20), 0x7f, *range(0x80, 0xa0)]}
 
 
+class _Closed:
+    """Stands for a standard stream the caller closed: writing to it is an error (stderr: a no-op)."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def write(self, text: str) -> int:
+        if self.name == "stdout":
+            import errno
+
+            raise _StdoutClosed(errno.EBADF, "standard output is closed")
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+    def isatty(self) -> bool:
+        return False
+
+
 class _SafeStream:
     """A text stream that escapes control characters (:data:`_CONTROLS`) and, where its encoding
     cannot show the tables' symbols, writes them in ASCII words (the rest replaced)."""
@@ -65,6 +85,10 @@ def _plain_streams() -> dict:
     old = {}
     for name in ("stdout", "stderr"):
         stream = getattr(sys, name)
+        if stream is None:                 # closed by the caller (">&-")
+            old[name] = stream
+            setattr(sys, name, _SafeStream(_Closed(name), None))
+            continue
         encoding = getattr(stream, "encoding", None) or "ascii"
         try:
             "±γ—".encode(encoding)
@@ -419,8 +443,8 @@ def _cmd_sweep(args) -> int:
 
     _check_plot_path(args.plot)
     lo, hi = _range(args.speed_range)
-    if not 2 <= args.steps <= 10_000_000:
-        raise RequestError(f"--steps: expected 2 or more speeds, got {args.steps}")
+    if not 2 <= args.steps <= 10_000_000:     # below that bound, the sweep's memory estimate decides
+        raise RequestError(f"--steps: expected 2 to 10000000 speeds, got {args.steps}")
     model = _load(args)
     bar = ProgressBar("sweep")
     try:
@@ -676,6 +700,27 @@ def _terminate_as_interrupt():
     return signal.signal(signal.SIGTERM, handler)
 
 
+class _StdoutClosed(OSError):
+    """Standard output was closed before the command started (``railstab ... >&-``)."""
+
+
+def _is_stdout_error(exc: OSError) -> bool:
+    import errno
+
+    return isinstance(exc, _StdoutClosed) or exc.errno in (errno.ENOSPC, errno.EBADF, errno.EIO, errno.EDQUOT,
+                                                            errno.EFBIG)
+
+
+def _silence_stdout() -> None:
+    """Point standard output at the null device, so the interpreter's last flush cannot fail again."""
+    try:
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.__stdout__.fileno() if sys.__stdout__ is not None else 1)
+        os.close(fd)
+    except (OSError, ValueError):   # pragma: no cover - nothing more to do
+        pass
+
+
 def _refuse_empty(args) -> None:
     """An option or argument given as an empty text is an error (never read as 'not given')."""
     for attr, name in (("model", "MODEL"), ("variant", "--variant"), ("output", "--output"), ("plot", "--plot"),
@@ -724,13 +769,21 @@ def main(argv: list[str] | None = None) -> int:
         _refuse_empty(args)
         threads = getattr(args, "threads", None)
         with _threads(threads if threads is not None or args.command == "study" else 1):
-            return {"modes": _cmd_modes, "check": _cmd_check, "models": _cmd_models,
-                    "critical-speed": _cmd_critical, "sweep": _cmd_sweep, "compare": _cmd_compare,
-                    "limit": _cmd_limit, "study": _cmd_study, "sensitivity": _cmd_sensitivity}[args.command](args)
+            status = {"modes": _cmd_modes, "check": _cmd_check, "models": _cmd_models,
+                      "critical-speed": _cmd_critical, "sweep": _cmd_sweep, "compare": _cmd_compare,
+                      "limit": _cmd_limit, "study": _cmd_study, "sensitivity": _cmd_sensitivity}[args.command](args)
+        sys.stdout.flush()           # a full disk or a closed pipe shows here, not at the interpreter's exit
+        return status
     except RailstabError as exc:
         return _fail(str(exc))
     except BrokenPipeError:  # e.g. piped into head
+        _silence_stdout()
         return EXIT_OK
+    except OSError as exc:
+        if not _is_stdout_error(exc):
+            raise
+        _silence_stdout()
+        return _fail(f"cannot write the results to standard output ({exc.strerror or exc})")
     except KeyboardInterrupt as exc:      # Ctrl-C or SIGTERM: further ones must not cut the exit short
         if argv is None:                  # the process's own command line: it ends now
             _ignore_signals()

@@ -57,7 +57,7 @@ def check_memory(estimate: float, what: str, per_unit: float | None = None, unit
     if estimate <= budget:
         return
     fits = f"; at most about {int(budget // per_unit):,} {unit} fit" if per_unit else ""
-    raise RequestError(f"{what}: the results would take about {_size(estimate)} of memory, more than the "
+    raise RequestError(f"{what}: would need about {_size(estimate)} of memory, more than the "
                        f"{_size(budget)} allowed (half of this machine's){fits}")
 
 

@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import RailstabWarning, RequestError
 from ..linear.eigen import normalise_shapes
 from ..linear.formulation import Formulation, formulate
-from ..linear.stability import MAX_EIGENVALUE, VERDICTS, classify, verdicts
+from ..linear.stability import MAX_EIGENVALUE, MIN_SPECTRUM, VERDICTS, classify, verdicts
 from ..mechanics.assembly import assemble
 from ..model import Model, load_model
 from ..units import parse_speed
@@ -280,6 +280,10 @@ def analyse(formulation: Formulation, model: Model, speed: float) -> ModalAnalys
         raise RequestError(f"eigenvalues up to {np.abs(w).max():.3g} 1/s at {speed:g} m/s: masses, stiffnesses "
                            f"or dimensions of the model are out of any physical range (a railway vehicle's "
                            f"are below {MAX_EIGENVALUE:g} 1/s)")
+    if w.size and formulation.moving_states > 0 and np.abs(w).max() < MIN_SPECTRUM:
+        raise RequestError(f"every eigenvalue is below {MIN_SPECTRUM:g} 1/s at {speed:g} m/s (the largest "
+                           f"{np.abs(w).max():.3g}): masses, inertias or stiffnesses of the model are out of any "
+                           "physical range")
     gamma = formulation.coordinates_of(v)
     res = formulation.constraint_residual(gamma)
     cls = classify(w, res, formulation.spurious, formulation.physical_zeros)

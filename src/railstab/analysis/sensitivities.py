@@ -56,6 +56,24 @@ def numeric_parameters(model: Model) -> dict[str, float]:
     return {k: v for k, v in out.items() if math.isfinite(v)}
 
 
+def _parameter_derivative(model, name, theta, h, vc, a0) -> np.ndarray:
+    """dA/dθ at the critical speed by central differences, or (where the model refuses θ - h, a
+    stiffness of 0 say, or θ + h) by the second-order one-sided difference
+    (-3 A(θ) + 4 A(θ ± h) - A(θ ± 2h)) / (± 2h)."""
+    def at(value):
+        return _formulation(model.with_overrides([(name, value)])).state_matrix(vc)
+
+    try:
+        return (at(theta + h) - at(theta - h)) / (2 * h)
+    except RailstabError as central:
+        for sign in (1.0, -1.0):
+            try:
+                return (-3.0 * a0 + 4.0 * at(theta + sign * h) - at(theta + 2 * sign * h)) / (2 * sign * h)
+            except RailstabError:
+                continue
+        raise central
+
+
 @dataclass
 class Sensitivity:
     """Derivatives of the critical speed (m/s per SI unit) and elasticities, ranked by |elasticity|."""
@@ -133,12 +151,10 @@ def sensitivity(model: Model | str, vmin, vmax, parameters=None, variant=None, o
         theta = values[name]
         h = STEP * abs(theta) if theta != 0 else STEP
         try:
-            plus = _formulation(model.with_overrides([(name, theta + h)])).state_matrix(vc)
-            minus = _formulation(model.with_overrides([(name, theta - h)])).state_matrix(vc)
+            da = _parameter_derivative(model, name, theta, h, vc, form.state_matrix(vc))
         except RailstabError as exc:
             skipped[name] = str(exc)
             continue
-        da = (plus - minus) / (2 * h)
         dpdt = eigenvalue_derivatives(da, w, vr, vl)[k]
         d = -dpdt.real / dpdv.real
         derivs[name] = float(d)

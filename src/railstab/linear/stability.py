@@ -39,7 +39,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
-    "NEUTRAL_TOL", "RESIDUAL_TOL", "CLUSTER_GAP", "MAX_EIGENVALUE", "REAL_TOL", "MIN_MAC",
+    "NEUTRAL_TOL", "RESIDUAL_TOL", "CLUSTER_GAP", "MAX_EIGENVALUE", "MIN_SPECTRUM", "REAL_TOL", "MIN_MAC",
     "neutral_band", "margins", "is_neutral", "is_unstable", "is_hopf", "verdict", "verdicts", "cluster_mask",
     "Classification", "classify", "mac", "macs", "VERDICTS",
 ]
@@ -52,6 +52,9 @@ RESIDUAL_TOL = 1e-5
 CLUSTER_GAP = 1e-2
 #: Larger eigenvalues (1/s) mean values out of any physical range (refused, not reported).
 MAX_EIGENVALUE = 1e10
+#: A spectrum whose largest eigenvalue is smaller than this (1/s: periods of about three months)
+#: means values out of any physical range, such as masses of 1e300 kg (refused, not reported).
+MIN_SPECTRUM = 1e-6
 #: |Im p| <= REAL_TOL |p| is taken as a real eigenvalue when tracking modes over speed (about
 #: 1000 sqrt(eps): the round-off splitting of a nearly repeated real eigenvalue).
 REAL_TOL = 1e-7

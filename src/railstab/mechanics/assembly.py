@@ -21,6 +21,7 @@ from typing import Mapping
 import numpy as np
 
 from ..errors import ModelError
+from ..resources import check_memory
 from .contact.wheelrail import GravitationalStiffness, WheelRailContact
 from .elements import Vehicle
 from .laws import MATRICES, BodyInertia, ConstraintRow, LinearConstraint, RigidJoint, SpringDamper, Term
@@ -283,5 +284,21 @@ def assemble(model: Vehicle) -> SystemMatrices:
     Returns
     -------
     SystemMatrices
+
+    Raises
+    ------
+    RequestError
+        When the model is so large that its matrices, formulation and eigen-analysis would not
+        fit in memory (:func:`railstab.resources.check_memory`), before anything is allocated.
     """
+    n = sum(len(b.dofs) for b in model.bodies)
+    check_memory(BYTES_PER_COORDINATE_SQUARED * float(n) ** 2, f"{getattr(model, 'source', 'the model')}: a model "
+                 f"of {n} coordinates (dense matrices, the formulation and the eigen-analysis of {2 * n} states)")
     return compile_vehicle(model).matrices(getattr(model, "source", ""))
+
+
+#: Memory of a model's analysis per n^2 (n coordinates): five dense n x n matrices and the
+#: formulation's factors (about 40 n^2 doubles) and the eigen-analysis of the 2n states with its
+#: vectors (about 12 (2n)^2 doubles); measured peak of a 32-car train (800 coordinates): 428 MB,
+#: this gives 450 MB (docs/performance.md).
+BYTES_PER_COORDINATE_SQUARED = 8 * (40 + 12 * 4)

@@ -180,7 +180,7 @@ def _validate(data: dict, original: dict, source: str, variant: str | None, orig
     params = data.get("parameters", {})
     for k in params:
         if not isinstance(k, str) or not NAME_RE.match(k):
-            raise ModelError(f"parameter name {k!r} may use letters, digits, '_', '-' and '+' only",
+            raise ModelError(f"parameter name {k!r} may use ASCII letters (a-z, A-Z), digits, '_', '-' and '+' only",
                              source, f"parameters.{k}")
     res = Resolver(params, source, references)
     # every parameter is checked, used or not: cycles and values that are not quantities are errors

@@ -45,9 +45,9 @@ _CONSTRAINT_KEYS = ("name", "terms", "description")
 #: number of an entry (a radius, an attachment point, an input of Hertz contact) is turned
 #: into fields by the entry's rule as a whole.
 COEFFICIENT_KEYS = {
-    "bodies": {"mass": ("mass", "positive"), "yaw_inertia": ("yaw_inertia", "positive")},
-    "wheelsets": {"mass": ("mass", "positive"), "yaw_inertia": ("yaw_inertia", "positive"),
-                  "spin_inertia": ("spin_inertia", "positive"), "conicity": ("conicity", "nonnegative"),
+    "bodies": {"mass": ("mass", "mass"), "yaw_inertia": ("yaw_inertia", "inertia")},
+    "wheelsets": {"mass": ("mass", "mass"), "yaw_inertia": ("yaw_inertia", "inertia"),
+                  "spin_inertia": ("spin_inertia", "inertia"), "conicity": ("conicity", "nonnegative"),
                   "creep.f11": ("f11", "positive"), "creep.f22": ("f22", "positive"),
                   "gravitational_stiffness.lateral": ("gravitational_lateral", "any"),
                   "gravitational_stiffness.yaw": ("gravitational_yaw", "any")},
@@ -60,7 +60,10 @@ def accepts(rule: str, values: np.ndarray) -> np.ndarray:
     """Where ``values`` certainly pass a :data:`COEFFICIENT_KEYS` rule (finite, and positive or
     non-negative as it says); the validation itself refuses nothing that passes."""
     ok = np.isfinite(values)
-    if rule == "positive":
+    if rule in PHYSICAL_RANGE:
+        lo, hi = PHYSICAL_RANGE[rule]
+        ok &= (values >= lo) & (values <= hi)
+    elif rule == "positive":
         ok &= values > 0
     elif rule == "nonnegative":
         ok &= values >= 0
@@ -161,8 +164,13 @@ def _name(entry: Mapping, source: str, where: str) -> str:
     if not isinstance(name, str) or not name:
         raise ModelError("every entry needs a 'name' (a non-empty string)", source, where)
     if not NAME_RE.match(name):
-        raise ModelError(f"name {name!r} may use letters, digits, '_', '-' and '+' only", source, where)
+        raise ModelError(f"name {name!r} may use ASCII letters (a-z, A-Z), digits, '_', '-' and '+' only", source, where)
     return name
+
+
+#: The range of masses (kg) and inertias (kg*m^2) accepted: beyond it the eigenvalues of a model
+#: lose every digit to round-off (a mass of 1e300 kg makes its modes look like zero eigenvalues).
+PHYSICAL_RANGE = {"mass": (1e-6, 1e9), "inertia": (1e-9, 1e12)}
 
 
 def _positive(res, value, dim, source, key, what) -> float:
@@ -171,6 +179,12 @@ def _positive(res, value, dim, source, key, what) -> float:
     v = res(value, dim, key)
     if not v > 0:
         raise ModelError(f"{what} must be positive, got {v:g}", source, key)
+    if dim in PHYSICAL_RANGE:
+        lo, hi = PHYSICAL_RANGE[dim]
+        if not lo <= v <= hi:
+            unit = "kg" if dim == "mass" else "kg*m^2"
+            raise ModelError(f"{what} of {v:g} {unit} is out of the physical range {lo:g} to {hi:g} {unit} (a whole "
+                             "train weighs about 1e6 kg)", source, key)
     return v
 
 

@@ -59,6 +59,9 @@ class _Output:
         elif self.path.suffix.lower() != ".csv":
             raise RequestError(f"--output: expected a .csv or .parquet file, got {str(self.path)!r}")
         final = self.parquet or self.path
+        for f in (final, self.path):
+            if f.exists() and not f.is_file():     # a FIFO would block, a device never holds the results
+                raise RequestError(f"--output: {str(f)!r} is not a regular file (a device, FIFO or socket)")
         self.lock = OutputLock(final.with_name(final.name + ".study"), final)
         try:
             self._prepare(resume, overwrite, stamp, points, final)
@@ -109,15 +112,22 @@ class _Output:
     def write(self, recs) -> None:
         if self.fh is None:
             return
-        for rec in recs:
-            self.writer.writerow(row(rec, self.names, self.ev.columns, self.ev.floats))
-        self.fh.flush()
-        os.fsync(self.fh.fileno())
+        try:
+            for rec in recs:
+                self.writer.writerow(row(rec, self.names, self.ev.columns, self.ev.floats))
+            self.fh.flush()
+            os.fsync(self.fh.fileno())
+        except OSError as exc:
+            raise RequestError(f"--output {self.path}: cannot be written ({exc.strerror}); the rows written "
+                               "before are kept, --resume continues once there is room") from None
 
     def close(self) -> None:
         if self.fh is not None:
-            self.fh.close()
-            self.fh = None
+            fh, self.fh = self.fh, None
+            try:
+                fh.close()
+            except OSError as exc:
+                raise RequestError(f"--output {self.path}: cannot be written ({exc.strerror})") from None
 
     def finish(self, study: Study) -> None:
         if self.parquet is not None:
@@ -256,6 +266,10 @@ def _check_workers(workers, scheduler) -> None:
                       f"the study is not faster than with {n}", RailstabWarning, stacklevel=3)
 
 
+#: Keys of a model file that are not numbers (a study cannot vary them).
+_TEXT_KEYS = frozenset({"name", "dofs", "rigid", "between", "label", "description", "source", "default_variant"})
+
+
 def _check_names(base, names, unit_texts=()) -> None:
     """Every name must be a parameter or a key path of the model (a bad value is a point's error,
     a bad name is the request's); a value given with units must have the parameter's dimension."""
@@ -263,6 +277,13 @@ def _check_names(base, names, unit_texts=()) -> None:
 
     for n in names:
         apply_override(copy_tree(base.raw), n, 0.0, "--vary/--sample")
+        last = n.rsplit(".", 1)[-1]
+        if "." in n and last in _TEXT_KEYS:
+            raise RequestError(f"--vary/--sample {n}: {last!r} is not a number of the model (a study varies numbers: "
+                               "masses, stiffnesses, dimensions, parameters)")
+        if "." not in n and not base.fields_set_by(n):
+            raise RequestError(f"--vary/--sample {n}: the parameter is used nowhere in the model, so varying it "
+                               "changes nothing")
     for n, text in zip(names, unit_texts):
         if text:
             try:

@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...linear.eigen import eig_real_stack, eigenvalue_derivative_rows, eigenvector_rows, eigvals_stack
-from ...linear.stability import MAX_EIGENVALUE, cluster_mask, is_hopf, is_neutral, macs, margins, neutral_band
+from ...linear.stability import MAX_EIGENVALUE, MIN_SPECTRUM, cluster_mask, is_hopf, is_neutral, macs, margins, neutral_band
 from .kernels import hermite_bracket_root, hermite_interior_max, pair_modes, scan_speeds
 
 __all__ = ["SearchSettings", "Found", "SystemSearch", "search", "SCAN_RATIO", "MAX_SPLITS", "DIP_MARGIN",
@@ -764,6 +764,11 @@ def _search(family, vmin: float, vmax: float, settings: SearchSettings | None) -
             results[i].status = (f"error: eigenvalues up to {top:.3g} 1/s at {vmin:g} m/s: the range starts too "
                                  f"low, or masses, stiffnesses or dimensions of the model are out of any physical "
                                  f"range (a railway vehicle's are below {MAX_EIGENVALUE:g} 1/s)")
+            continue
+        if s.ev.size and top < MIN_SPECTRUM:
+            results[i].status = (f"error: every eigenvalue is below {MIN_SPECTRUM:g} 1/s at {vmin:g} m/s (the "
+                                 f"largest {top:.3g}): masses, inertias or stiffnesses of the model are out of any "
+                                 "physical range")
             continue
         if some:
             bad = np.flatnonzero(unstable[i])
