@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 from ..errors import ModelError, RailstabWarning
+from ..units import MAX_SPEED, MIN_SPEED
 from ..mechanics.elements import Body, Vehicle
 from ..mechanics.kinematics import GROUND
 from .checks import check_keys
@@ -225,8 +226,9 @@ def _validate(data: dict, original: dict, source: str, variant: str | None, orig
     speed = None
     if meta.get("speed") is not None:
         speed = res(meta["speed"], "speed", "model.speed")
-        if not speed > 0:
-            raise ModelError(f"the speed must be positive, got {speed:g} m/s", source, "model.speed")
+        if not MIN_SPEED <= speed <= MAX_SPEED:
+            raise ModelError(f"the speed must be between {MIN_SPEED:g} and {MAX_SPEED:g} m/s, got {speed:g} m/s",
+                             source, "model.speed")
     name = meta.get("name", Path(source).stem)
     variants = {k: str(v.get("description", "")) if isinstance(v, dict) else ""
                 for k, v in data.get("variants", {}).items()}
