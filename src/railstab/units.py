@@ -224,16 +224,16 @@ def to_si(value, dimension: str, *, source: str | None = None, key: str | None =
         If the value is not a finite number of the expected dimension.
     """
     expected, unit = DIMENSIONS[dimension]
-    what = describe(dimension)
     if isinstance(value, bool) or not isinstance(value, (int, float, str)):
-        raise ModelError(f"expected {what}, got {value!r}", source, key)
+        raise ModelError(f"expected {describe(dimension)}, got {value!r}", source, key)
     if isinstance(value, str):
         try:
             mag, dims = parse_value(value.strip())
         except ValueError as exc:
-            raise ModelError(f"expected {what}, got {value!r} ({exc})", source, key) from None
+            raise ModelError(f"expected {describe(dimension)}, got {value!r} ({exc})", source, key) from None
         if dims is not None and dict(dims) != expected:    # a bare number is SI
-            raise ModelError(f"expected {what}, got {value!r}, {_dimension_name(dict(dims))}", source, key)
+            raise ModelError(f"expected {describe(dimension)}, got {value!r}, {_dimension_name(dict(dims))}",
+                             source, key)
         value = mag
     try:
         value = float(value)

@@ -106,17 +106,19 @@ def parse_source_text(text: str, label: str) -> dict:
         raise ModelError(f"tables or arrays nested too deeply (at most {MAX_DEPTH} levels)", label) from None
     except ValueError as exc:     # e.g. an integer of thousands of digits
         raise ModelError(f"malformed TOML: {exc}", label) from None
-    check_depth(data, label)
     _check_underflow(text, label)
-    return data
+    return data                         # (its depth is checked by model_from_dict, which reads it)
 
 
 #: A decimal number with an exponent (TOML reads one below about 1e-324 as 0 without a word).
+_TINY_EXPONENT = re.compile(r"[eE]-[0_]*[1-9][0-9_]{2,}")
 _EXPONENT_NUMBER = re.compile(r"(?<![\w.])[+-]?([0-9][0-9_]*(?:\.[0-9_]*)?)[eE]([+-]?[0-9_]+)")
 
 
 def _check_underflow(text: str, label: str) -> None:
     """Refuse a number that is not zero but too small for floating point (read as 0 otherwise)."""
+    if not _TINY_EXPONENT.search(text):     # one scan in C: no exponent of -300 or below anywhere
+        return
     for line_no, line in enumerate(text.splitlines(), start=1):
         code = line.split("#", 1)[0]
         for m in _EXPONENT_NUMBER.finditer(code):

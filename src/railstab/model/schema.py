@@ -397,8 +397,9 @@ def validate_connection(entry, res, bodies: Mapping[str, Body], source, where) -
                 raise ModelError(f"a {what} must not be negative, got {v:g}", source, f"{where}.{what}.{d}")
     rigid = _names_from(entry, "rigid", DIRECTIONS, "direction", "directions", source, where)
 
-    def acts(d):
-        return any(involves(bodies[b].dofs, point, d) for b, point in zip(between, pts) if b != GROUND)
+    def acts(d):          # a body with the direction's own coordinate needs no Jacobian
+        return any(d in bodies[b].dofs or involves(bodies[b].dofs, point, d)
+                   for b, point in zip(between, pts) if b != GROUND)
 
     # a rigid direction, or a stiffness or damping that is not zero, must involve a degree of
     # freedom of one of the two bodies (else it would silently do nothing)
