@@ -131,7 +131,11 @@ class _Output:
 
     def finish(self, study: Study) -> None:
         if self.parquet is not None:
-            write_parquet(self.parquet, study.names, study.points, study.columns, self.ev.columns)
+            try:
+                write_parquet(self.parquet, study.names, study.points, study.columns, self.ev.columns)
+            except OSError as exc:
+                raise RequestError(f"--output {self.parquet}: cannot be written ({exc.strerror}); every point is "
+                                   f"in {self.path.name}, --resume writes the Parquet file from it") from None
             self.path.unlink(missing_ok=True)
 
     def release(self) -> None:
