@@ -339,6 +339,26 @@ def _add_models(sub) -> None:
     ms.add_argument("--format", choices=("table", "json"), default="table")
 
 
+def _add_conicity(sub) -> None:
+    cn = sub.add_parser("conicity", help="equivalent conicity of a rolling-radius difference function (EN 15302)",
+                        description="Equivalent conicity tan γe against the amplitude of the lateral motion, by the "
+                                    "integration (Klingel), harmonic or regression method of EN 15302, from a "
+                                    "rolling-radius difference function Δr(y).")
+    cn.add_argument("--delta-r", required=True, metavar="FILE.csv",
+                    help="Δr = r_left - r_right against the lateral displacement y (positive to the left): "
+                         "a CSV with the header y,delta_r, both in m")
+    cn.add_argument("--amplitudes", metavar="LIST", help="amplitudes, e.g. '1,2,3 mm' (a unit at the end applies "
+                    "to all; bare numbers are m; default 1 to 10 mm, those the table covers)")
+    cn.add_argument("--method", choices=("integration", "harmonic", "regression"), default="integration",
+                    help="EN 15302 method (default integration, the standard's reference)")
+    cn.add_argument("--contact-distance", default="1500 mm", metavar="LENGTH",
+                    help="distance between the contact points 2 e0, for the wavelength (default 1500 mm)")
+    cn.add_argument("--rolling-radius", default="460 mm", metavar="LENGTH",
+                    help="nominal rolling radius r0, for the wavelength (default 460 mm)")
+    cn.add_argument("--format", choices=("table", "json", "csv"), default="table", help="output format (default table)")
+    cn.add_argument("--plot", metavar="FILE", help="tan γe against the amplitude, and Δr (png, svg, pdf)")
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="railstab", description="Stability of railway vehicles by Lagrange equations of the "
                 "first kind: eigenvalues, mode shapes, verdict.",
@@ -354,6 +374,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_sensitivity(sub)
     _add_check(sub)
     _add_models(sub)
+    _add_conicity(sub)
     return p
 
 
@@ -665,6 +686,73 @@ def _cmd_check(args) -> int:
     return EXIT_OK
 
 
+def _amplitudes(text: str) -> list[float]:
+    """``--amplitudes``: '1,2,3 mm' (one unit at the end for all), '1 mm,2 mm', or bare numbers (m)."""
+    from .units import parse_request_value
+
+    parts = _names(text, "--amplitudes")
+    read = [parse_request_value(p, "--amplitudes", None) for p in parts]
+    with_unit = [dims is not None for _, dims in read]
+    if with_unit[-1] and not any(with_unit[:-1]) and len(parts) > 1:      # '1,2,3 mm'
+        unit = parts[-1].split(None, 1)[1] if " " in parts[-1].strip() else None
+        if unit is None:
+            raise RequestError(f"--amplitudes: write the unit after a space, e.g. '1,2,3 mm', got {text!r}")
+        parts = [f"{p} {unit}" for p in parts[:-1]] + [parts[-1]]
+    elif any(with_unit) and not all(with_unit):
+        raise RequestError(f"--amplitudes: give the unit once at the end ('1,2,3 mm') or with every amplitude, "
+                           f"got {text!r}")
+    from .units import to_si
+
+    out = []
+    for p in parts:
+        try:
+            out.append(to_si(p, "length"))
+        except ModelError as exc:
+            raise RequestError(f"--amplitudes: {exc.message}") from None
+    return out
+
+
+def _cmd_conicity(args) -> int:
+    import numpy as np
+
+    from .mechanics.contact.conicity import DEFAULT_AMPLITUDES, METHODS, RollingRadiusDifference, equivalent_conicity
+    from .report.tables import conicity_table, to_json
+    from .units import to_si
+
+    _check_plot_path(args.plot)
+    lengths = {}
+    for name, text in (("--contact-distance", args.contact_distance), ("--rolling-radius", args.rolling_radius)):
+        try:
+            lengths[name] = to_si(text, "length")
+        except ModelError as exc:
+            raise RequestError(f"{name}: {exc.message}") from None
+    table = RollingRadiusDifference.from_csv(args.delta_r)
+    if args.amplitudes is None:     # the default amplitudes the table covers (said in the output)
+        reach = table.reach(args.method)
+        amps = [a for a in DEFAULT_AMPLITUDES if a <= reach]
+        if not amps:
+            raise RequestError(f"--delta-r {args.delta_r}: the table covers amplitudes up to {reach * 1e3:.3g} mm "
+                               f"only; give --amplitudes")
+    else:
+        amps = _amplitudes(args.amplitudes)
+    kw = dict(contact_distance=lengths["--contact-distance"], rolling_radius=lengths["--rolling-radius"])
+    res = equivalent_conicity(table, np.array(amps), args.method, **kw)
+    if args.format == "json":
+        print(to_json(res.to_dict()))
+    elif args.format == "csv":
+        sys.stdout.write(res.to_csv())
+    else:
+        at3 = {}
+        for m in METHODS:
+            if table.reach(m) >= 3e-3:
+                at3[m] = equivalent_conicity(table, [3e-3], m, **kw).equivalent_conicity[0]
+        print(conicity_table(res, at3, defaulted=args.amplitudes is None))
+    if args.plot:
+        _agg()
+        _save(res.plot(), args.plot)
+    return EXIT_OK
+
+
 def _cmd_models(args) -> int:
     from .model import bundled_models
     from .report.tables import models_table, to_json
@@ -771,7 +859,8 @@ def main(argv: list[str] | None = None) -> int:
         with _threads(threads if threads is not None or args.command == "study" else 1):
             status = {"modes": _cmd_modes, "check": _cmd_check, "models": _cmd_models,
                       "critical-speed": _cmd_critical, "sweep": _cmd_sweep, "compare": _cmd_compare,
-                      "limit": _cmd_limit, "study": _cmd_study, "sensitivity": _cmd_sensitivity}[args.command](args)
+                      "limit": _cmd_limit, "study": _cmd_study, "sensitivity": _cmd_sensitivity,
+                      "conicity": _cmd_conicity}[args.command](args)
         sys.stdout.flush()           # a full disk or a closed pipe shows here, not at the interpreter's exit
         return status
     except RailstabError as exc:

@@ -23,6 +23,7 @@ __all__ = [
     "check_report",
     "check_table",
     "models_table",
+    "conicity_table",
 ]
 
 
@@ -505,3 +506,30 @@ def sensitivity_table(res) -> str:
     for n, why in res.skipped.items():
         lines.append(f"skipped {n}: {why}")
     return "\n".join(lines)
+
+
+def conicity_table(res, at_3mm: dict | None = None, defaulted: bool = False) -> str:
+    """The equivalent conicity against the amplitude (EN 15302), with each method's value at 3 mm.
+
+    Parameters
+    ----------
+    res : railstab.mechanics.contact.conicity.EquivalentConicity
+    at_3mm : dict, optional
+        Method -> tan γe at 3 mm (the methods the table reaches).
+    defaulted : bool
+        The amplitudes are the default ones the Δr table covers (said in a note).
+    """
+    d = res.delta_r
+    head = (f"equivalent conicity (EN 15302), {res.method} method, from {d.source}\n"
+            f"Δr tabulated for y = {d.y[0] * 1e3:g} to {d.y[-1] * 1e3:g} mm, equilibrium at y0 = "
+            f"{d.equilibrium * 1e3:.4g} mm; wavelength with 2 e0 = {res.contact_distance * 1e3:g} mm, "
+            f"r0 = {res.rolling_radius * 1e3:g} mm\n")
+    rows = [[f"{a * 1e3:.4g}", f"{c:.4f}", f"{w:.2f}"] for a, c, w in
+            zip(res.amplitudes.tolist(), res.equivalent_conicity.tolist(), res.wavelength.tolist())]
+    out = head + "\n" + _table(["amplitude (mm)", "tan γe", "wavelength (m)"], rows, [">", ">", ">"])
+    if defaulted:
+        out += (f"\n\namplitudes: the defaults (1 to 10 mm) that the table covers, up to "
+                f"{d.reach(res.method) * 1e3:.3g} mm; --amplitudes chooses them")
+    if at_3mm:
+        out += "\nat 3 mm: " + ", ".join(f"{m} {v:.4f}" for m, v in at_3mm.items())
+    return out
