@@ -1,0 +1,161 @@
+"""Wheel profiles: the S1002 wheel (EN 13715) from its section definition, and measured profiles.
+
+Conventions (docs/conicity.md): a wheel profile is the rolling radius deviation f(s) = r(s) − r0
+against the lateral coordinate s along the wheel, m, with s = 0 at the taping line (where the
+nominal radius r0 is measured) and s increasing from the flange towards the field side (the
+outside of the track).  The flange is at negative s and f > 0 there (a larger radius); the back
+of the flange (the wheel's inner face) is at s = −70 mm for S1002.
+
+The S1002 sections are H. Netter's definition (DLR Oberpfaffenhofen): a line, polynomials of
+degree 8 and 7 and four circular arcs, each given with its bounds in mm; it is reproduced in
+teaching material and papers on wheel–rail contact (for example the "NUMA41" course material
+of Lund University).  Its flange height 28 mm, flange thickness 32.5 mm and flange slope
+qR 10.8 mm are the nominal dimensions of EN 13715 (tested).
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import RequestError
+
+__all__ = ["WheelProfile", "s1002", "WHEEL_PROFILES"]
+
+# ----------------------------------------------------------------------------- S1002 (Netter), mm
+# bounds of the sections, from the back of the flange (s = -70 mm) to the field side (s = +60 mm)
+_S1002_BOUNDS = (-70.0, -62.764705882, -49.662510381, -39.764473993, -38.426669071, -35.0, -26.0, 32.15796, 60.0)
+# section A: a line; B: degree 8; C: degree 7; D, F, G, H: arcs A + sign * sqrt(R^2 - (s + C)^2); E: a line
+_A = (1.364323640, -0.066666667)
+_B = (0.0, -3.358537058e-02, 1.565681624e-03, -2.810427944e-05, 5.844240864e-08, -1.562379023e-08,
+      5.309217349e-15, -5.957839843e-12, 2.646656573e-13)
+_C = (-4.320221063e+03, -1.038384026e+03, -1.065501873e+02, -6.051367875, -2.054332446e-01, -4.169739389e-03,
+      -4.687195829e-05, -2.252755540e-07)
+_E = (-93.576667419, -2.747477419)
+_ARCS = {"D": (16.446, -1.0, 13.0, 26.210665), "F": (8.834924130, 1.0, 20.0, 58.558326413),
+         "G": (16.0, 1.0, 12.0, 55.0), "H": (9.519259302, 1.0, 20.5, 49.5)}
+
+
+def _s1002_mm(s: np.ndarray) -> np.ndarray:
+    """f(s) of S1002, mm, for s in mm within [-70, 60]."""
+    def arc(name, x):
+        a, sign, r, c = _ARCS[name]
+        return a + sign * np.sqrt(np.maximum(r * r - (x + c) ** 2, 0.0))
+
+    b = _S1002_BOUNDS
+    pieces = [
+        (s < b[1], lambda x: arc("H", x)),
+        ((s >= b[1]) & (s < b[2]), lambda x: arc("G", x)),
+        ((s >= b[2]) & (s < b[3]), lambda x: arc("F", x)),
+        ((s >= b[3]) & (s < b[4]), lambda x: _E[0] + _E[1] * x),
+        ((s >= b[4]) & (s < b[5]), lambda x: arc("D", x)),
+        ((s >= b[5]) & (s < b[6]), lambda x: np.polyval(_C[::-1], x)),
+        ((s >= b[6]) & (s < b[7]), lambda x: np.polyval(_B[::-1], x)),
+        (s >= b[7], lambda x: _A[0] + _A[1] * x),
+    ]
+    out = np.empty_like(s)
+    for mask, f in pieces:
+        out[mask] = f(s[mask])
+    return out
+
+
+@dataclass(frozen=True)
+class WheelProfile:
+    """A wheel profile: f(s) = r(s) − r0 against s (m), linear between the points.
+
+    Attributes
+    ----------
+    name : str
+    s : ndarray
+        Lateral coordinate from the taping line, m, increasing towards the field side.
+    f : ndarray
+        Radius deviation from the nominal rolling radius, m (positive on the flange).
+    """
+
+    name: str
+    s: np.ndarray
+    f: np.ndarray
+
+    def __post_init__(self):
+        s = np.asarray(self.s, dtype=float).reshape(-1)
+        f = np.asarray(self.f, dtype=float).reshape(-1)
+        where = f"wheel profile {self.name}"
+        if s.size != f.size or s.size < 3:
+            raise RequestError(f"{where}: expected at least three points (s, f)")
+        if not (np.isfinite(s).all() and np.isfinite(f).all()):
+            raise RequestError(f"{where}: every coordinate must be a finite number")
+        if not (np.diff(s) > 0).all():
+            k = int(np.argmax(np.diff(s) <= 0))
+            raise RequestError(f"{where}: the lateral coordinate must increase strictly (point {k + 2}: "
+                               f"{s[k + 1] * 1e3:g} mm after {s[k] * 1e3:g} mm); a profile that turns back on "
+                               "itself cannot be read as a function of s")
+        if not s[0] < 0 < s[-1]:
+            raise RequestError(f"{where}: the profile must reach both sides of the taping line (s = 0), "
+                               f"it covers {s[0] * 1e3:g} to {s[-1] * 1e3:g} mm")
+        object.__setattr__(self, "s", s)
+        object.__setattr__(self, "f", f)
+
+    def __call__(self, s) -> np.ndarray:
+        """f at ``s`` (m); refused outside the profile (no extrapolation)."""
+        s = np.asarray(s, dtype=float)
+        if s.size and (s.min() < self.s[0] or s.max() > self.s[-1]):
+            raise RequestError(f"wheel profile {self.name}: s = {float(s.min() if s.min() < self.s[0] else s.max()) * 1e3:.4g}"
+                               f" mm is outside the profile ({self.s[0] * 1e3:g} to {self.s[-1] * 1e3:g} mm)")
+        return np.interp(s, self.s, self.f)
+
+    @classmethod
+    def from_csv(cls, path, name: str | None = None) -> "WheelProfile":
+        """A measured profile from a CSV with the header ``s,f`` (m), in the conventions of this module.
+
+        Raises
+        ------
+        RequestError
+            Naming the file and the row.
+        """
+        path = Path(path)
+        try:
+            rows = [r for r in csv.reader(path.read_text(encoding="utf-8").splitlines()) if r]
+        except (OSError, UnicodeDecodeError) as exc:
+            raise RequestError(f"wheel profile {path}: cannot be read ({exc})") from None
+        if not rows or [c.strip() for c in rows[0]] != ["s", "f"]:
+            raise RequestError(f"wheel profile {path}: expected the header 's,f' (m)")
+        s, f = [], []
+        for k, r in enumerate(rows[1:], start=2):
+            try:
+                a, b = (float(x) for x in r)
+            except ValueError:
+                raise RequestError(f"wheel profile {path}: row {k}: expected two numbers in m, got {r!r}") from None
+            s.append(a)
+            f.append(b)
+        return cls(name or path.name, np.array(s), np.array(f))
+
+    def flange(self) -> dict[str, float]:
+        """The flange dimensions of EN 15313, m: ``height`` (the flange tip above the taping line),
+        ``thickness`` (from the back of the flange, the profile's first point, to the flank 10 mm
+        above the taping line) and ``qR`` (from that point to the flank 2 mm below the tip)."""
+        s = np.linspace(self.s[0], 0.0, 20001)
+        f = self(s)
+        tip = int(np.argmax(f))
+        height = float(f[tip])
+        flank_s, flank_f = s[tip:], f[tip:]                  # from the tip down towards the tread
+        if not (np.diff(flank_f) <= 1e-12).all():
+            raise RequestError(f"wheel profile {self.name}: the flank does not fall monotonically to the tread")
+
+        def at(level):
+            return float(np.interp(-level, -flank_f, flank_s))
+        s10 = at(10e-3)
+        return {"height": height, "thickness": s10 - float(self.s[0]), "qR": s10 - at(height - 2e-3)}
+
+
+def s1002(step: float = 0.05e-3) -> WheelProfile:
+    """The S1002 wheel profile (EN 13715), sampled every ``step`` m from its analytic sections."""
+    n = int(round((60.0 - -70.0) * 1e-3 / step)) + 1
+    s_mm = np.linspace(-70.0, 60.0, n)
+    return WheelProfile("S1002", s_mm * 1e-3, _s1002_mm(s_mm) * 1e-3)
+
+
+#: Built-in wheel profiles by name.
+WHEEL_PROFILES = {"S1002": s1002}
