@@ -23,7 +23,7 @@ import numpy as np
 
 from ...errors import RequestError
 
-__all__ = ["WheelProfile", "s1002", "WHEEL_PROFILES"]
+__all__ = ["WheelProfile", "RailProfile", "s1002", "uic60", "WHEEL_PROFILES", "RAIL_PROFILES"]
 
 # ----------------------------------------------------------------------------- S1002 (Netter), mm
 # bounds of the sections, from the back of the flange (s = -70 mm) to the field side (s = +60 mm)
@@ -159,3 +159,97 @@ def s1002(step: float = 0.05e-3) -> WheelProfile:
 
 #: Built-in wheel profiles by name.
 WHEEL_PROFILES = {"S1002": s1002}
+
+
+# ----------------------------------------------------------------------------- rails
+@dataclass(frozen=True)
+class RailProfile:
+    """A rail head: its depth z(u) below the top (m, positive down) against the lateral
+    coordinate u (m, positive towards the field side, 0 at the top), linear between the points,
+    at the inclination it is laid at.
+
+    Attributes
+    ----------
+    name : str
+    u, z : ndarray
+    inclination : float
+        The cant of the rail towards the track centre (tan of the angle: 1/40, 1/20, 0).
+    """
+
+    name: str
+    u: np.ndarray
+    z: np.ndarray
+    inclination: float = 0.0
+
+    def __post_init__(self):
+        u = np.asarray(self.u, dtype=float).reshape(-1)
+        z = np.asarray(self.z, dtype=float).reshape(-1)
+        where = f"rail profile {self.name}"
+        if u.size != z.size or u.size < 3 or not (np.isfinite(u).all() and np.isfinite(z).all()):
+            raise RequestError(f"{where}: expected at least three finite points (u, z)")
+        if not (np.diff(u) > 0).all():
+            raise RequestError(f"{where}: the lateral coordinate must increase strictly across the head")
+        if not (u[0] < 0 < u[-1]) or not (z[0] > 0 and z[-1] > 0):
+            raise RequestError(f"{where}: the profile must be a rail head: its top inside, its sides below it")
+        object.__setattr__(self, "u", u)
+        object.__setattr__(self, "z", z)
+
+    def __call__(self, u) -> np.ndarray:
+        """Depth at ``u`` (m).  Beyond the head's sides the depth grows at 50 m/m: the rail falls
+        away there and no wheel reaches it."""
+        u = np.asarray(u, dtype=float)
+        z = np.interp(u, self.u, self.z)
+        z = np.where(u < self.u[0], self.z[0] + (self.u[0] - u) * 50.0, z)
+        return np.where(u > self.u[-1], self.z[-1] + (u - self.u[-1]) * 50.0, z)
+
+    def canted(self, inclination: float) -> "RailProfile":
+        """The same head laid at another inclination (rotated about its top, the new top at 0)."""
+        angle = np.arctan(self.inclination) - np.arctan(inclination)
+        c, s = np.cos(angle), np.sin(angle)
+        # a cant towards the track centre (negative u) turns the head's field side down
+        u = c * self.u - s * self.z
+        z = s * self.u + c * self.z
+        top = int(np.argmin(z))
+        u, z = u - u[top], z - z[top]
+        # keep each side while it moves outwards: a flank that the rotation turns past vertical
+        # (deeper than any flange reaches) is cut where it would turn back
+        right = [top]
+        for k in range(top + 1, u.size):
+            if u[k] > u[right[-1]]:
+                right.append(k)
+            else:
+                break
+        left = [top]
+        for k in range(top - 1, -1, -1):
+            if u[k] < u[left[-1]]:
+                left.append(k)
+            else:
+                break
+        keep = np.array(left[::-1] + right[1:])
+        return RailProfile(self.name, u[keep], z[keep], inclination)
+
+    def gauge_point(self, depth: float = 14e-3) -> float:
+        """u of the gauge-side point ``depth`` below the top (EN 13848: 14 mm), m."""
+        side = self.u < self.u[int(np.argmin(self.z))]
+        uu, zz = self.u[side][::-1], self.z[side][::-1]            # from the top down the gauge side
+        if zz.max() < depth:
+            raise RequestError(f"rail profile {self.name}: the gauge side does not reach {depth * 1e3:g} mm below "
+                               "the top: there is no gauge point")
+        k = int(np.argmax(zz >= depth))
+        return float(np.interp(depth, zz[k - 1:k + 1], uu[k - 1:k + 1]))
+
+
+def uic60() -> RailProfile:
+    """The UIC60 (60E1, EN 13674-1) rail head of the Manchester contact benchmark (profile v3,
+    from the CONTACT program, see src/railstab/data/profiles/README.md), un-canted: inclination 0."""
+    from importlib import resources
+
+    text = resources.files("railstab").joinpath("data", "profiles", "uic60-mbench-v3.csv").read_text()
+    rows = [r.split(",") for r in text.splitlines()[1:] if r.strip()]
+    data = np.array(rows, dtype=float)
+    canted = RailProfile("60E1", data[:, 0], data[:, 1], inclination=1 / 40)
+    return canted.canted(0.0)
+
+
+#: Built-in rail profiles by name (at inclination 0; :meth:`RailProfile.canted` lays them).
+RAIL_PROFILES = {"60E1": uic60, "UIC60": uic60}

@@ -1,0 +1,246 @@
+"""Rigid wheel–rail contact geometry of a wheelset on straight track, over its lateral shift.
+
+Track frame: Y lateral, positive to the left; Z vertical, positive up; the rails' tops at Z = 0.
+The left rail's gauge point (14 mm below its top, on its gauge side) is at Y = +gauge/2, the
+right rail mirrors it.  The wheelset's wheels are a profile's (:class:`WheelProfile`) mirrored:
+the back of the left wheel's flange (the profile's first point) is at +back_to_back/2 from the
+wheelset's centre, s growing outwards.  The wheelset at lateral shift y takes the roll φ
+(positive: left side up) and rise z at which both wheels touch their rails: the smallest
+vertical gap between each wheel and its rail is zero.  That is solved for all shifts at once:
+for a roll, each wheel's smallest gap comes from the profile sampled in s (refined by a parabola
+through the three samples about the smallest one); the roll is found by the secant method on
+the difference of the two gaps, and the rise is minus the common gap.
+
+Per shift: the roll and rise, and per wheel the contact point on the wheel (s) and on the rail
+(u), the rolling radius r = r0 + f(s), the contact angle (the slope of the wheel there in the
+track frame, flange contact above about 60°); Δr = r_left − r_right; jumps of the contact point
+are flagged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ...errors import RequestError
+from .profiles import RailProfile, WheelProfile
+
+__all__ = ["ContactGeometry", "contact_geometry", "JUMP"]
+
+#: A contact point that moves more than this along the wheel between neighbouring shifts (m)
+#: is flagged as a jump.
+JUMP = 1e-3
+#: Spacing of the wheel profile's samples about the smallest gap, m (refined by a parabola).
+SAMPLE = 0.05e-3
+#: The two wheels' gaps are taken as equal (the roll as found) below this difference, m.
+CONVERGED = 1e-11
+#: Spacing of the first, coarse search for the smallest gap along the wheel, m.
+COARSE = 1e-3
+
+
+@dataclass
+class ContactGeometry:
+    """The contact geometry of a wheelset over its lateral shift.
+
+    Attributes
+    ----------
+    y : ndarray
+        Lateral shifts of the wheelset, m.
+    roll, rise : ndarray
+        Roll angle (rad, left side up) and vertical rise of the axle (m).
+    s_left, s_right, u_left, u_right : ndarray
+        Contact points on each wheel (from its taping line) and rail (from its top), m.
+    r_left, r_right : ndarray
+        Rolling radii at the contact points, m.
+    angle_left, angle_right : ndarray
+        Contact angles in the track frame, rad (positive on the flange side of each wheel).
+    delta_r : ndarray
+        r_left − r_right, m.
+    jumps : ndarray of bool
+        Where the contact point of either wheel jumps (moves more than :data:`JUMP` from the
+        previous shift).
+    """
+
+    y: np.ndarray
+    roll: np.ndarray
+    rise: np.ndarray
+    s_left: np.ndarray
+    s_right: np.ndarray
+    u_left: np.ndarray
+    u_right: np.ndarray
+    r_left: np.ndarray
+    r_right: np.ndarray
+    angle_left: np.ndarray
+    angle_right: np.ndarray
+    delta_r: np.ndarray
+    jumps: np.ndarray
+    settings: dict = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        return (f"ContactGeometry({self.settings.get('wheel', '?')} on {self.settings.get('rail', '?')}, "
+                f"y {self.y[0] * 1e3:g} to {self.y[-1] * 1e3:g} mm, {int(self.jumps.sum())} jumps)")
+
+    def rolling_radius_difference(self):
+        """Δr(y) as a :class:`~railstab.mechanics.contact.conicity.RollingRadiusDifference`."""
+        from .conicity import RollingRadiusDifference
+
+        return RollingRadiusDifference(self.y, self.delta_r, source=f"Δr of {self.settings.get('wheel')} on "
+                                                                   f"{self.settings.get('rail')}")
+
+    def to_dict(self) -> dict:
+        keys = ("y", "roll", "rise", "s_left", "s_right", "u_left", "u_right", "r_left", "r_right", "angle_left",
+                "angle_right", "delta_r", "jumps")
+        return {"settings": dict(self.settings), **{k: getattr(self, k).tolist() for k in keys}}
+
+
+def _gap_at(wheel, rail, half_back, half_gauge, u_gauge, r0, y, roll, side, s):
+    """Vertical gap between a wheel and its rail at profile coordinates ``s`` (per shift: (K, m)),
+    and the rail's u there."""
+    lat = side * (half_back + (s - wheel.s[0]))
+    vert = -(r0 + np.interp(s, wheel.s, wheel.f))
+    c, sn = np.cos(roll)[:, None], np.sin(roll)[:, None]
+    world_y = y[:, None] + c * lat - sn * vert
+    world_z = r0 + sn * lat + c * vert
+    u = side * (world_y - side * half_gauge) + u_gauge            # the rail's lateral coordinate (outwards)
+    return world_z + rail(u), u                                    # the rail's surface is at Z = -depth
+
+
+def _gaps(wheel, rail, half_back, half_gauge, u_gauge, r0, y, roll, side, s):
+    """Smallest vertical gap of one wheel over its rail for each (y, roll), the profile coordinate
+    of that smallest gap and the rail's u there: the smallest of the coarse samples ``s``, then
+    :data:`SAMPLE`-spaced samples about it, refined by a parabola through the three about the
+    smallest."""
+    args = (wheel, rail, half_back, half_gauge, u_gauge, r0, y, roll, side)
+    coarse, _ = _gap_at(*args, np.broadcast_to(s, (y.size, s.size)))
+    k = np.argmin(coarse, axis=1)
+    h = s[1] - s[0]
+    offsets = np.arange(-h, h + 0.5 * SAMPLE, SAMPLE)
+    fine_s = np.clip(s[k][:, None] + offsets[None, :], wheel.s[0], wheel.s[-1])
+    gap, u = _gap_at(*args, fine_s)
+    j = np.clip(np.argmin(gap, axis=1), 1, offsets.size - 2)
+    rows = np.arange(y.size)
+    g0, g1, g2 = gap[rows, j - 1], gap[rows, j], gap[rows, j + 1]
+    denom = g0 - 2 * g1 + g2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(denom > 0, 0.5 * (g0 - g2) / denom, 0.0)
+    t = np.clip(t, -1.0, 1.0)
+    g_min = g1 - 0.25 * (g0 - g2) * t
+    s_min = fine_s[rows, j] + t * SAMPLE
+    u_min = u[rows, j] + t * (u[rows, j + 1] - u[rows, j - 1]) / 2
+    return g_min, s_min, u_min
+
+
+def contact_geometry(wheel: WheelProfile, rail: RailProfile, y=None, gauge: float = 1.435,
+                     back_to_back: float = 1.360, rolling_radius: float = 0.46,
+                     inclination: float = 1 / 40) -> ContactGeometry:
+    """Rigid contact geometry of a wheelset with two ``wheel`` profiles on two ``rail`` heads.
+
+    Parameters
+    ----------
+    wheel : WheelProfile
+    rail : RailProfile
+        At any inclination; laid at ``inclination``.
+    y : array_like, optional
+        Lateral shifts, m (default −15 to 15 mm every 0.1 mm).
+    gauge : float
+        Track gauge between the gauge points (14 mm below the top of the rails), m.
+    back_to_back : float
+        Distance between the backs of the two flanges, m.
+    rolling_radius : float
+        r0 at the taping line, m.
+    inclination : float
+        Rail cant towards the track centre (tan of the angle), 1/40 by default.
+
+    Returns
+    -------
+    ContactGeometry
+
+    Raises
+    ------
+    RequestError
+        When the profiles do not meet (the back-to-back distance leaves no contact), or a shift
+        puts a contact point outside a profile.
+    """
+    if y is None:
+        y = np.round(np.arange(-150, 151) * 1e-4, 7)
+    y = np.asarray(y, dtype=float).reshape(-1)
+    for name, v in (("gauge", gauge), ("back_to_back", back_to_back), ("rolling_radius", rolling_radius)):
+        if not (np.isfinite(v) and v > 0):
+            raise RequestError(f"--{name.replace('_', '-')}: expected a positive length, got {v!r}")
+    if not back_to_back < gauge:
+        raise RequestError(f"--back-to-back {back_to_back * 1e3:g} mm must be smaller than the gauge "
+                           f"{gauge * 1e3:g} mm")
+    laid = rail.canted(inclination)
+    u_g = laid.gauge_point()
+    s = np.linspace(wheel.s[0], wheel.s[-1], int(np.ceil((wheel.s[-1] - wheel.s[0]) / COARSE)) + 1)
+    args = (laid, 0.5 * back_to_back, 0.5 * gauge, u_g, rolling_radius)
+
+    def both(roll, rows):
+        gl, sl, ul = _gaps(wheel, *args, y[rows], roll[rows], 1.0, s)
+        gr, sr, ur = _gaps(wheel, *args, y[rows], roll[rows], -1.0, s)
+        return gl, gr, sl, sr, ul, ur
+
+    # secant steps on the difference of the two gaps, on the shifts not yet converged; the
+    # difference changes with the roll about as fast as the contact points' spacing
+    arm = 0.5 * (back_to_back + gauge)
+    everything = np.arange(y.size)
+    out = [np.empty(y.size) for _ in range(6)]          # gl, gr, sl, sr, ul, ur
+    roll = np.zeros_like(y)
+    res = both(roll, everything)
+    prev_roll, prev_diff = roll.copy(), res[0] - res[1]
+    roll = roll + prev_diff / (2 * arm)
+    active = everything
+    for _ in range(40):
+        res = both(roll, active)
+        diff = res[0] - res[1]
+        done = np.abs(diff) < CONVERGED
+        for o, r in zip(out, res):
+            o[active[done]] = r[done]
+        if done.all():
+            break
+        keep = active[~done]
+        step = roll[keep] - prev_roll[keep]
+        dd = diff[~done] - prev_diff[keep]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            new = np.where(np.abs(dd) > 1e-18, roll[keep] - diff[~done] * step / dd, roll[keep] + diff[~done] / (2 * arm))
+        prev_roll[keep], prev_diff[keep] = roll[keep], diff[~done]
+        roll[keep] = new
+        active = keep
+    else:
+        raise RequestError("the contact geometry did not converge (the profiles may not meet)")
+    gl, gr, sl, sr, ul, ur = out
+    rise = -gl
+    edge = (sl <= wheel.s[0] + SAMPLE) | (sl >= wheel.s[-1] - SAMPLE) | (sr <= wheel.s[0] + SAMPLE) | \
+        (sr >= wheel.s[-1] - SAMPLE)
+    if edge.any():
+        bad = float(y[np.argmax(edge)])
+        raise RequestError(f"at a lateral shift of {bad * 1e3:.4g} mm a contact point reaches the end of the wheel "
+                           "profile: the shift is beyond the flange, or the back-to-back distance and gauge leave "
+                           "no contact")
+    tip = float(wheel.s[int(np.argmax(wheel.f))])
+    over = (sl < tip) | (sr < tip)
+    if over.any():
+        bad = float(y[np.argmax(over)])
+        raise RequestError(f"at a lateral shift of {bad * 1e3:.4g} mm a contact point is beyond the flange tip "
+                           f"(s = {tip * 1e3:.4g} mm): the wheel has climbed over its rail")
+    r_left, r_right = rolling_radius + wheel(sl), rolling_radius + wheel(sr)
+    slope_l = np.gradient(wheel.f, wheel.s)
+    # the wheel's slope df/ds (the flange side rises towards negative s), turned by the roll
+    angle_l = -np.arctan(np.interp(sl, wheel.s, slope_l)) + roll
+    angle_r = -np.arctan(np.interp(sr, wheel.s, slope_l)) - roll
+    centre = int(np.argmin(np.abs(y)))
+    try:
+        flank10 = float(wheel.s[0]) + wheel.flange()["thickness"]   # the flank 10 mm above the taping line
+    except RequestError:
+        flank10 = tip
+    if min(sl[centre], sr[centre]) < flank10:
+        raise RequestError(f"back-to-back {back_to_back * 1e3:g} mm on gauge {gauge * 1e3:g} mm: at the centred position "
+                           "the wheels touch the rails with their flanges, not with their treads (no contact "
+                           "geometry to speak of)")
+    jumps = np.zeros(y.size, dtype=bool)
+    jumps[1:] = (np.abs(np.diff(sl)) > JUMP) | (np.abs(np.diff(sr)) > JUMP)
+    settings = {"wheel": wheel.name, "rail": rail.name, "gauge": gauge, "back_to_back": back_to_back,
+                "rolling_radius": rolling_radius, "inclination": inclination}
+    return ContactGeometry(y, roll, rise, sl, sr, ul, ur, r_left, r_right, angle_l, angle_r, r_left - r_right, jumps,
+                           settings)

@@ -1,0 +1,76 @@
+"""Rigid contact geometry against closed forms: a conical wheelset on rails with a narrow smooth
+crown (Δr = 2λy / (1 − λ r0 / e), the roll included), the 60E1 head's own crown radius and
+symmetry, and S1002 on 60E1: flange contact where the free play of the gauge, back-to-back
+distance and flange thickness puts it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from railstab.errors import RequestError
+from railstab.mechanics.contact.conicity import equivalent_conicity
+from railstab.mechanics.contact.geometry import contact_geometry
+from railstab.mechanics.contact.profiles import RailProfile, WheelProfile, s1002, uic60
+
+
+def _cone(lam):
+    s = np.linspace(-70e-3, 60e-3, 1301)
+    return WheelProfile(f"cone {lam}", s, -lam * s)
+
+
+def _narrow_crown(radius=1e-3, slope=5.0):
+    # z = sqrt(rho^2 + k^2 u^2) - rho: a crown of radius rho / k^2 at the top, flanks of slope k
+    u = np.linspace(-20e-3, 20e-3, 8001)
+    rho = radius * slope ** 2
+    return RailProfile("narrow crown", u, np.sqrt(rho ** 2 + (slope * u) ** 2) - rho)
+
+
+def test_a_cone_on_narrow_crowns_has_the_conicity_of_the_knife_edge_formula_with_roll():
+    lam, r0, gauge, b2b = 0.05, 0.46, 1.435, 1.360
+    rail = _narrow_crown()
+    g = contact_geometry(_cone(lam), rail, y=np.linspace(-4e-3, 4e-3, 17), gauge=gauge, back_to_back=b2b,
+                         rolling_radius=r0, inclination=0.0)
+    e = 0.5 * gauge - rail.gauge_point()          # half the distance between the crowns' tops
+    expected = 2 * lam * g.y / (1 - lam * r0 / e)  # the roll r0 * phi moves both contacts the same way
+    assert g.delta_r == pytest.approx(expected, rel=2e-4, abs=1e-12)
+    assert g.roll == pytest.approx(g.delta_r / (2 * e), rel=2e-4, abs=1e-15)   # both contacts at crown height
+    assert not g.jumps.any()
+    tan = equivalent_conicity(g.rolling_radius_difference(), [1e-3, 3e-3]).equivalent_conicity
+    assert tan == pytest.approx(lam / (1 - lam * r0 / e), rel=2e-4)
+
+
+def test_the_60e1_head_has_its_crown_radius_and_is_symmetric_once_uncanted():
+    rail = uic60()
+    u = np.linspace(-4e-3, 4e-3, 81)
+    fit = np.polyfit(u, rail(u), 2)
+    assert 1 / (2 * fit[0]) == pytest.approx(0.300, rel=0.01)          # R300 (EN 13674-1)
+    u = np.linspace(-25e-3, 25e-3, 101)
+    assert np.abs(rail(u) - rail(-u)).max() < 0.15e-3
+    assert rail.gauge_point() == pytest.approx(-36e-3, abs=0.5e-3)       # the head is 72 mm wide
+    laid = rail.canted(1 / 40)
+    assert laid.inclination == 1 / 40 and laid.z.min() == 0.0
+    back = laid.canted(0.0)
+    assert np.abs(back(u) - rail(u)).max() < 1e-9
+
+
+def test_s1002_on_60e1_symmetric_and_flange_contact_beyond_the_free_play():
+    g = contact_geometry(s1002(), uic60(), y=np.round(np.arange(-80, 81) * 1e-4, 7))
+    assert np.abs(g.delta_r + g.delta_r[::-1]).max() < 1e-12          # symmetric profiles: an odd Δr
+    assert np.abs(g.roll + g.roll[::-1]).max() < 1e-12
+    assert (np.diff(g.delta_r) >= -1e-9).all()                         # restoring everywhere
+    # free play: (gauge - back-to-back - 2 x flange thickness) / 2 = (1435 - 1360 - 65) / 2 = 5 mm, measured
+    # at the flange thickness point, 10 mm above the tread; flange contact (a contact angle of 60 degrees
+    # and more) begins a little beyond, where the rail's gauge corner meets the flank
+    flange = g.y[np.degrees(g.angle_left) > 60]
+    assert 5e-3 < flange.min() < 7.5e-3
+    assert g.jumps.any()                                               # the well-known jumps of this pair
+
+
+def test_contact_that_leaves_the_profiles_is_refused():
+    with pytest.raises(RequestError, match="beyond the flange tip|end of the wheel profile"):
+        contact_geometry(s1002(), uic60(), y=[0.0, 0.06])
+    with pytest.raises(RequestError, match="smaller than the gauge"):
+        contact_geometry(s1002(), uic60(), back_to_back=1.5)
+    with pytest.raises(RequestError, match="touch the rails with their flanges"):
+        contact_geometry(s1002(), uic60(), y=[0.0], back_to_back=1.43)
