@@ -74,3 +74,39 @@ def test_contact_that_leaves_the_profiles_is_refused():
         contact_geometry(s1002(), uic60(), back_to_back=1.5)
     with pytest.raises(RequestError, match="touch the rails with their flanges"):
         contact_geometry(s1002(), uic60(), y=[0.0], back_to_back=1.43)
+
+
+def test_the_command_lines(cli, tmp_path):
+    import json
+
+    code, out, err = cli("contact", "--wheel", "S1002", "--rail", "60E1", "--shift", "8 mm", "--format", "json")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["settings"]["inclination"] == 1 / 40 and len(doc["y"]) == 161
+    assert doc["delta_r"][80] == 0.0 and doc["delta_r"][-1] > 0.015          # centred; on the flange at +8 mm
+    code, out, err = cli("contact", "--wheel", "S1002", "--rail", "60E1")
+    assert code == 0 and "flange contact (a contact angle of 60° or more) from |y| = 6." in out, err
+    code, out, err = cli("conicity", "--wheel", "S1002", "--rail", "60E1", "--amplitudes", "3 mm", "--format", "json")
+    assert code == 0, err
+    from_profiles = json.loads(out)["equivalent_conicity"][0]
+    geo = contact_geometry(s1002(), uic60())
+    direct = equivalent_conicity(geo.rolling_radius_difference(), [3e-3]).equivalent_conicity[0]
+    assert from_profiles == direct
+    csv_path = tmp_path / "cone.csv"
+    s = np.linspace(-70e-3, 60e-3, 131)
+    csv_path.write_text("s,f\n" + "".join(f"{a!r},{-0.05 * a!r}\n" for a in s.tolist()))
+    code, out, err = cli("contact", "--wheel", csv_path, "--rail", "60E1", "--shift", "3 mm", "--format", "csv")
+    assert code == 0, err
+    assert out.splitlines()[0].startswith("y,roll,rise,s_left") and len(out.splitlines()) == 62
+    for argv, fragment in [
+        (["contact", "--wheel", "S1002"], "give both --wheel and --rail"),
+        (["contact", "--wheel", "S1003", "--rail", "60E1"], "neither a built-in profile"),
+        (["contact", "--wheel", "S1002", "--rail", "60E1", "--inclination", "40"], "--inclination"),
+        (["contact", "--wheel", "S1002", "--rail", "60E1", "--gauge", "1435 kg"], "--gauge"),
+        (["contact", "--wheel", "S1002", "--rail", "60E1", "--back-to-back", "1430 mm"], "with their flanges"),
+        (["contact", "--wheel", "S1002", "--rail", "60E1", "--shift", "80 mm"], "end of the wheel profile"),
+        (["conicity", "--delta-r", csv_path, "--wheel", "S1002", "--rail", "60E1"], "either --delta-r"),
+        (["conicity"], "either --delta-r"),
+    ]:
+        code, _, err = cli(*argv)
+        assert code == 2 and fragment in err, (argv, err)

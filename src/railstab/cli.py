@@ -339,14 +339,43 @@ def _add_models(sub) -> None:
     ms.add_argument("--format", choices=("table", "json"), default="table")
 
 
+def _profile_options(p) -> None:
+    p.add_argument("--wheel", metavar="PROFILE", help="wheel profile: S1002, or a CSV with the header s,f (m)")
+    p.add_argument("--rail", metavar="PROFILE", help="rail profile: 60E1 (UIC60), or a CSV with the header u,z (m), "
+                   "uncanted")
+    p.add_argument("--inclination", default="1:40", help="rail inclination towards the track centre: 1:40 "
+                   "(default), 1:20, 1:N or none")
+    p.add_argument("--gauge", default="1435 mm", metavar="LENGTH", help="track gauge, 14 mm below the rail tops "
+                   "(default 1435 mm)")
+    p.add_argument("--back-to-back", default="1360 mm", metavar="LENGTH",
+                   help="distance between the backs of the flanges (default 1360 mm)")
+
+
+def _add_contact(sub) -> None:
+    ct = sub.add_parser("contact", help="wheel-rail contact geometry over the lateral shift (rigid contact)",
+                        description="Contact geometry of a wheelset on straight track: roll, rise, contact points "
+                                    "on wheels and rails, rolling radii, contact angles and the rolling-radius "
+                                    "difference against the lateral shift; jumps flagged.")
+    _profile_options(ct)
+    ct.add_argument("--rolling-radius", default="460 mm", metavar="LENGTH", help="nominal rolling radius r0 at "
+                    "the taping line (default 460 mm)")
+    ct.add_argument("--shift", default="15 mm", metavar="LENGTH", help="the lateral shift runs from -SHIFT to "
+                    "+SHIFT (default 15 mm)")
+    ct.add_argument("--step", default="0.1 mm", metavar="LENGTH", help="step of the shift (default 0.1 mm)")
+    ct.add_argument("--format", choices=("table", "json", "csv"), default="table", help="output format (default table)")
+    ct.add_argument("--plot", metavar="FILE", help="Δr, roll and contact angle against the shift, and the contact "
+                    "points on the profiles (png, svg, pdf)")
+
+
 def _add_conicity(sub) -> None:
     cn = sub.add_parser("conicity", help="equivalent conicity of a rolling-radius difference function (EN 15302)",
                         description="Equivalent conicity tan γe against the amplitude of the lateral motion, by the "
                                     "integration (Klingel), harmonic or regression method of EN 15302, from a "
                                     "rolling-radius difference function Δr(y).")
-    cn.add_argument("--delta-r", required=True, metavar="FILE.csv",
+    cn.add_argument("--delta-r", metavar="FILE.csv",
                     help="Δr = r_left - r_right against the lateral displacement y (positive to the left): "
-                         "a CSV with the header y,delta_r, both in m")
+                         "a CSV with the header y,delta_r, both in m (or give --wheel and --rail)")
+    _profile_options(cn)
     cn.add_argument("--amplitudes", metavar="LIST", help="amplitudes, e.g. '1,2,3 mm' (a unit at the end applies "
                     "to all; bare numbers are m; default 1 to 10 mm, those the table covers)")
     cn.add_argument("--method", choices=("integration", "harmonic", "regression"), default="integration",
@@ -375,6 +404,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_check(sub)
     _add_models(sub)
     _add_conicity(sub)
+    _add_contact(sub)
     return p
 
 
@@ -712,6 +742,66 @@ def _amplitudes(text: str) -> list[float]:
     return out
 
 
+def _inclination(text: str) -> float:
+    """``1:40`` -> 0.025; ``none`` or ``0`` -> 0; a plain number is the tangent itself."""
+    import re
+
+    t = text.strip()
+    if t in ("none", "0"):
+        return 0.0
+    m = re.fullmatch(r"1:([0-9]+(?:\.[0-9]*)?)", t)
+    if m and float(m.group(1)) > 0:
+        return 1.0 / float(m.group(1))
+    raise RequestError(f"--inclination: expected 1:N (1:40, 1:20) or none, got {text!r}")
+
+
+def _length(text: str, name: str) -> float:
+    from .units import to_si
+
+    try:
+        v = to_si(text, "length")
+    except ModelError as exc:
+        raise RequestError(f"{name}: {exc.message}") from None
+    if not v > 0:
+        raise RequestError(f"{name}: expected a positive length, got {text!r}")
+    return v
+
+
+def _geometry(args, y=None, rolling_radius=0.46):
+    from .mechanics.contact.geometry import contact_geometry
+    from .mechanics.contact.profiles import rail_profile, wheel_profile
+
+    if not args.wheel or not args.rail:
+        raise RequestError("give both --wheel and --rail (e.g. --wheel S1002 --rail 60E1)")
+    return contact_geometry(wheel_profile(args.wheel), rail_profile(args.rail), y=y,
+                            gauge=_length(args.gauge, "--gauge"), back_to_back=_length(args.back_to_back, "--back-to-back"),
+                            rolling_radius=rolling_radius, inclination=_inclination(args.inclination))
+
+
+def _cmd_contact(args) -> int:
+    import numpy as np
+
+    from .report.tables import contact_table, to_json
+
+    _check_plot_path(args.plot)
+    shift, step = _length(args.shift, "--shift"), _length(args.step, "--step")
+    n = int(round(shift / step))
+    if n < 1 or n > 100_000:
+        raise RequestError(f"--shift/--step: expected 1 to 100000 steps each way, got {n}")
+    y = np.round(np.arange(-n, n + 1) * step, 12)
+    geo = _geometry(args, y, _length(args.rolling_radius, "--rolling-radius"))
+    if args.format == "json":
+        print(to_json(geo.to_dict()))
+    elif args.format == "csv":
+        sys.stdout.write(geo.to_csv())
+    else:
+        print(contact_table(geo))
+    if args.plot:
+        _agg()
+        _save(geo.plot(), args.plot)
+    return EXIT_OK
+
+
 def _cmd_conicity(args) -> int:
     import numpy as np
 
@@ -726,7 +816,12 @@ def _cmd_conicity(args) -> int:
             lengths[name] = to_si(text, "length")
         except ModelError as exc:
             raise RequestError(f"{name}: {exc.message}") from None
-    table = RollingRadiusDifference.from_csv(args.delta_r)
+    if (args.delta_r is None) == (args.wheel is None and args.rail is None):
+        raise RequestError("give either --delta-r FILE.csv or --wheel and --rail")
+    if args.delta_r is not None:
+        table = RollingRadiusDifference.from_csv(args.delta_r)
+    else:
+        table = _geometry(args, rolling_radius=lengths["--rolling-radius"]).rolling_radius_difference()
     if args.amplitudes is None:     # the default amplitudes the table covers (said in the output)
         reach = table.reach(args.method)
         amps = [a for a in DEFAULT_AMPLITUDES if a <= reach]
@@ -813,7 +908,8 @@ def _refuse_empty(args) -> None:
     """An option or argument given as an empty text is an error (never read as 'not given')."""
     for attr, name in (("model", "MODEL"), ("variant", "--variant"), ("output", "--output"), ("plot", "--plot"),
                        ("speed", "--speed"), ("scheduler", "--scheduler"), ("connections", "--connections"),
-                       ("speed_range", "--range"), ("stiffness", "--stiffness")):
+                       ("speed_range", "--range"), ("stiffness", "--stiffness"),
+                       ("wheel", "--wheel"), ("rail", "--rail"), ("delta_r", "--delta-r")):
         value = getattr(args, attr, None)
         if isinstance(value, str) and not value.strip():
             raise RequestError(f"{name}: empty; give a value or leave the option out")
@@ -860,7 +956,7 @@ def main(argv: list[str] | None = None) -> int:
             status = {"modes": _cmd_modes, "check": _cmd_check, "models": _cmd_models,
                       "critical-speed": _cmd_critical, "sweep": _cmd_sweep, "compare": _cmd_compare,
                       "limit": _cmd_limit, "study": _cmd_study, "sensitivity": _cmd_sensitivity,
-                      "conicity": _cmd_conicity}[args.command](args)
+                      "conicity": _cmd_conicity, "contact": _cmd_contact}[args.command](args)
         sys.stdout.flush()           # a full disk or a closed pipe shows here, not at the interpreter's exit
         return status
     except RailstabError as exc:

@@ -24,6 +24,7 @@ __all__ = [
     "check_table",
     "models_table",
     "conicity_table",
+    "contact_table",
 ]
 
 
@@ -532,4 +533,34 @@ def conicity_table(res, at_3mm: dict | None = None, defaulted: bool = False) -> 
                 f"{d.reach(res.method) * 1e3:.3g} mm; --amplitudes chooses them")
     if at_3mm:
         out += "\nat 3 mm: " + ", ".join(f"{m} {v:.4f}" for m, v in at_3mm.items())
+    return out
+
+
+def contact_table(geo, every: float = 1e-3) -> str:
+    """The contact geometry every ``every`` m of shift (and at the jumps), with the flange contact.
+
+    Parameters
+    ----------
+    geo : railstab.mechanics.contact.geometry.ContactGeometry
+    every : float
+        Spacing of the rows shown, m (the JSON and CSV outputs have every shift).
+    """
+    st = geo.settings
+    head = (f"contact geometry: {st['wheel']} on {st['rail']}, gauge {st['gauge'] * 1e3:g} mm, back-to-back "
+            f"{st['back_to_back'] * 1e3:g} mm, inclination {st['inclination']:.4g}, r0 {st['rolling_radius'] * 1e3:g} mm "
+            f"(rigid contact)\n")
+    phase = np.round(geo.y / every, 6)
+    show = (np.abs(phase - np.round(phase)) < 1e-6) | geo.jumps
+    rows = []
+    for i in np.flatnonzero(show):
+        rows.append([f"{geo.y[i] * 1e3:.2f}", f"{geo.delta_r[i] * 1e3:.4f}", f"{geo.roll[i] * 1e3:.4f}",
+                     f"{geo.rise[i] * 1e3:.4f}", f"{geo.s_left[i] * 1e3:.2f}", f"{geo.s_right[i] * 1e3:.2f}",
+                     f"{math.degrees(geo.angle_left[i]):.2f}", f"{math.degrees(geo.angle_right[i]):.2f}",
+                     "jump" if geo.jumps[i] else ""])
+    out = head + "\n" + _table(["y (mm)", "Δr (mm)", "roll (mrad)", "rise (mm)", "s_L (mm)", "s_R (mm)",
+                                "angle_L (°)", "angle_R (°)", ""], rows, [">"] * 8 + ["<"])
+    flange = geo.flange_contact()
+    out += "\n\nflange contact (a contact angle of 60° or more) from |y| = " + (
+        f"{flange * 1e3:.2f} mm" if flange is not None else "beyond the range")
+    out += f"; {int(geo.jumps.sum())} jumps of a contact point (more than 1 mm along the wheel between shifts)"
     return out

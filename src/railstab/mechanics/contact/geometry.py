@@ -88,6 +88,54 @@ class ContactGeometry:
         return RollingRadiusDifference(self.y, self.delta_r, source=f"Δr of {self.settings.get('wheel')} on "
                                                                    f"{self.settings.get('rail')}")
 
+    _COLUMNS = ("y", "roll", "rise", "s_left", "s_right", "u_left", "u_right", "r_left", "r_right", "angle_left",
+                "angle_right", "delta_r")
+
+    def to_csv(self) -> str:
+        """One row per shift: the columns of :meth:`to_dict` (m and rad) and ``jump`` (0/1)."""
+        lines = [",".join(self._COLUMNS + ("jump",))]
+        cols = [getattr(self, k).tolist() for k in self._COLUMNS]
+        for i, j in enumerate(self.jumps.tolist()):
+            lines.append(",".join(repr(c[i]) for c in cols) + f",{int(j)}")
+        return "\n".join(lines) + "\n"
+
+    def flange_contact(self, angle: float = np.radians(60.0)):
+        """The smallest shift (m, either sign) at which a contact angle reaches ``angle`` (flange
+        contact), or None."""
+        hit = (np.abs(self.angle_left) >= angle) | (np.abs(self.angle_right) >= angle)
+        return float(np.abs(self.y[hit]).min()) if hit.any() else None
+
+    def plot(self, fig=None):
+        """Δr, roll and contact angles against the shift (mm, mrad, degrees).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        import matplotlib.pyplot as plt
+
+        if fig is None:
+            fig = plt.figure(figsize=(11, 4), constrained_layout=True)
+        ax1, ax2, ax3 = fig.subplots(1, 3)
+        mm = self.y * 1e3
+        ax1.plot(mm, self.delta_r * 1e3)
+        ax1.set_ylabel("Δr = r_left − r_right (mm)")
+        ax2.plot(mm, self.roll * 1e3)
+        ax2.set_ylabel("roll (mrad)")
+        ax3.plot(mm, np.degrees(self.angle_left), label="left")
+        ax3.plot(mm, np.degrees(self.angle_right), label="right")
+        ax3.set_ylabel("contact angle (deg)")
+        ax3.legend(fontsize=8)
+        for ax in (ax1, ax2, ax3):
+            ax.set_xlabel("lateral shift y (mm)")
+            ax.grid(alpha=0.3)
+            for yj in mm[self.jumps]:
+                ax.axvline(yj, color="C3", lw=0.5, alpha=0.5)
+        st = self.settings
+        fig.suptitle(f"{st.get('wheel')} on {st.get('rail')}, gauge {st.get('gauge', 0) * 1e3:g} mm, back-to-back "
+                     f"{st.get('back_to_back', 0) * 1e3:g} mm, inclination {st.get('inclination', 0):.4g}", fontsize=10)
+        return fig
+
     def to_dict(self) -> dict:
         keys = ("y", "roll", "rise", "s_left", "s_right", "u_left", "u_right", "r_left", "r_right", "angle_left",
                 "angle_right", "delta_r", "jumps")

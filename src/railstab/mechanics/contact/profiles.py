@@ -23,7 +23,8 @@ import numpy as np
 
 from ...errors import RequestError
 
-__all__ = ["WheelProfile", "RailProfile", "s1002", "uic60", "WHEEL_PROFILES", "RAIL_PROFILES"]
+__all__ = ["WheelProfile", "RailProfile", "s1002", "uic60", "rail_from_csv", "wheel_profile", "rail_profile",
+           "WHEEL_PROFILES", "RAIL_PROFILES"]
 
 # ----------------------------------------------------------------------------- S1002 (Netter), mm
 # bounds of the sections, from the back of the flange (s = -70 mm) to the field side (s = +60 mm)
@@ -237,6 +238,54 @@ class RailProfile:
                                "the top: there is no gauge point")
         k = int(np.argmax(zz >= depth))
         return float(np.interp(depth, zz[k - 1:k + 1], uu[k - 1:k + 1]))
+
+
+def rail_from_csv(path, name: str | None = None, inclination: float = 0.0) -> RailProfile:
+    """A measured rail head from a CSV with the header ``u,z`` (m; u towards the field side, z the
+    depth below the top), laid at ``inclination`` as measured.
+
+    Raises
+    ------
+    RequestError
+        Naming the file and the row.
+    """
+    path = Path(path)
+    try:
+        rows = [r for r in csv.reader(path.read_text(encoding="utf-8").splitlines()) if r]
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RequestError(f"rail profile {path}: cannot be read ({exc})") from None
+    if not rows or [c.strip() for c in rows[0]] != ["u", "z"]:
+        raise RequestError(f"rail profile {path}: expected the header 'u,z' (m)")
+    data = []
+    for k, r in enumerate(rows[1:], start=2):
+        try:
+            data.append([float(x) for x in r])
+        except ValueError:
+            data = None
+        if data is None or len(data[-1]) != 2:
+            raise RequestError(f"rail profile {path}: row {k}: expected two numbers in m, got {r!r}")
+    arr = np.array(data, dtype=float).reshape(-1, 2)
+    return RailProfile(name or path.name, arr[:, 0], arr[:, 1], inclination)
+
+
+def wheel_profile(name_or_file) -> WheelProfile:
+    """A built-in wheel profile by name (:data:`WHEEL_PROFILES`) or a CSV file (:meth:`WheelProfile.from_csv`)."""
+    key = str(name_or_file)
+    if key in WHEEL_PROFILES:
+        return WHEEL_PROFILES[key]()
+    if not Path(key).is_file():
+        raise RequestError(f"--wheel: {key!r} is neither a built-in profile ({', '.join(WHEEL_PROFILES)}) nor a file")
+    return WheelProfile.from_csv(key)
+
+
+def rail_profile(name_or_file) -> RailProfile:
+    """A built-in rail profile by name (:data:`RAIL_PROFILES`) or a CSV file (:func:`rail_from_csv`)."""
+    key = str(name_or_file)
+    if key in RAIL_PROFILES:
+        return RAIL_PROFILES[key]()
+    if not Path(key).is_file():
+        raise RequestError(f"--rail: {key!r} is neither a built-in profile ({', '.join(RAIL_PROFILES)}) nor a file")
+    return rail_from_csv(key)
 
 
 def uic60() -> RailProfile:
