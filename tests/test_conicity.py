@@ -34,11 +34,11 @@ def _reference(case):
 def test_a_cone_on_a_knife_edge_rail_has_its_own_conicity_at_every_amplitude(method):
     lam = 0.2
     y = np.linspace(-0.012, 0.012, 241)
-    res = equivalent_conicity(RollingRadiusDifference(y, 2 * lam * y), [0.5e-3, 3e-3, 10e-3], method,
+    res = equivalent_conicity(RollingRadiusDifference(y, 2 * lam * y), [1e-6, 0.5e-3, 3e-3, 10e-3], method,
                               contact_distance=1.5, rolling_radius=0.46)
-    assert res.equivalent_conicity == pytest.approx(lam, rel=1e-9)
+    assert res.equivalent_conicity == pytest.approx(lam, rel=1e-8)          # 1 um too: no lost digits
     # Klingel's wavelength 2 pi sqrt(e0 r0 / tan gamma)
-    assert res.wavelength == pytest.approx(2 * math.pi * math.sqrt(0.75 * 0.46 / lam), rel=1e-9)
+    assert res.wavelength == pytest.approx(2 * math.pi * math.sqrt(0.75 * 0.46 / lam), rel=1e-8)
 
 
 def test_a_cubic_delta_r_against_closed_forms():
@@ -158,3 +158,24 @@ def test_the_command_line(cli, tmp_path):
     bad.write_text("y,delta_r\n0,-1e-3\n1e-3,x\n")
     code, _, err = cli("conicity", "--delta-r", bad)
     assert code == 2 and "row 3" in err, err
+
+
+def test_a_plateau_of_zero_delta_r_is_free_play():
+    # delta r = 0 for |y| <= 2 mm, a 0.2 cone beyond: no restoring force within the plateau (no
+    # oscillation, tan ge = 0); beyond it, two straight runs of 2 mm each and two half-waves of the
+    # cone: L = 2 sqrt(e0 r0) (2 * 2 w / sqrt(2 lam (A - w) ...)) -- checked against the kinematic
+    # motion integrated step by step instead
+    lam, w = 0.2, 2e-3
+    y = np.linspace(-0.01, 0.01, 2001)
+    dr = np.where(np.abs(y) <= w, 0.0, 2 * lam * (y - np.sign(y) * w))
+    d = RollingRadiusDifference(y, dr)
+    assert d.free_play() == pytest.approx(w)
+    res = equivalent_conicity(d, [0.5e-3, 1.9e-3, 3e-3, 6e-3])
+    assert list(res.equivalent_conicity[:2]) == [0.0, 0.0] and np.isinf(res.wavelength[:2]).all()
+    y1, y2 = d.turning_points([0.5e-3, 3e-3])
+    assert y2 - y1 == pytest.approx([1e-3, 6e-3])
+    # beyond the plateau: the straight run 2w at slope psi_max = sqrt(lam (A - w)^2 / (e0 r0)) and the
+    # cone's half-wave pi sqrt(e0 r0 / lam) on each side: I = 2 w / sqrt(lam (A - w)^2) + pi / sqrt(lam)
+    for amp, tan in zip((3e-3, 6e-3), res.equivalent_conicity[2:]):
+        i = 2 * w / math.sqrt(lam * (amp - w) ** 2) + math.pi / math.sqrt(lam)
+        assert tan == pytest.approx(math.pi ** 2 / i ** 2, rel=1e-6)

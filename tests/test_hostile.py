@@ -620,3 +620,54 @@ def test_a_sensitivity_at_a_parameter_of_zero_is_one_sided_and_agrees_with_a_sma
                        parameters=["lateral_stiffness"])
     assert not at_zero.skipped
     assert at_zero.derivatives["lateral_stiffness"] == pytest.approx(near.derivatives["lateral_stiffness"], rel=1e-3)
+
+
+# ----------------------------------------------------------------------------- a review's finds
+def test_a_symlink_to_an_output_shares_its_lock(tmp_path):
+    import fcntl
+
+    (tmp_path / "a.csv.study").touch()
+    (tmp_path / "b.csv").symlink_to(tmp_path / "a.csv")
+    fd = os.open(tmp_path / "a.csv.study", os.O_RDWR)
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)              # another study holds a.csv
+    try:
+        pts = grid_points([parse_vary("lateral_stiffness=1e6:2e6:2")])
+        for name in ("a.csv", "b.csv"):
+            with pytest.raises(RequestError, match="another study is writing this file now"):
+                run_study("wheelset", ["lateral_stiffness"], pts, 1.0, 60.0, output=tmp_path / name)
+        with pytest.raises(RequestError, match="chunk files of Parquet studies"):
+            run_study("wheelset", ["lateral_stiffness"], pts, 1.0, 60.0, output=tmp_path / "x.parquet.partial.csv")
+    finally:
+        os.close(fd)
+
+
+@pytest.mark.parametrize("name", ["point", "status", "critical_speed", "label"])
+def test_a_parameter_named_like_an_output_column_is_refused(tmp_path, name):
+    path = wheelset_file(tmp_path, replace=[("lateral_stiffness = ", f"{name} = "),
+                                            ('y = "lateral_stiffness"', f'y = "{name}"')])
+    with pytest.raises(RequestError, match="the name of a column of the study's output"):
+        run_study(str(path), [name], [[1e6]], 1.0, 60.0)
+
+
+def test_a_fingerprint_that_cannot_be_written_names_the_output(tmp_path):
+    import resource
+
+    proc = subprocess.run([sys.executable, "-m", "railstab", "study", "wheelset", "--vary",
+                           "lateral_stiffness=1e6:2e6:2", "--output", str(tmp_path / "f.csv")],
+                          capture_output=True, text=True, timeout=60,
+                          preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (0, 0)))
+    assert proc.returncode == 2, proc.stderr
+    assert "--output" in proc.stderr and "standard output" not in proc.stderr
+
+
+def test_data_files_take_strict_numbers_and_a_byte_order_mark(tmp_path, cli):
+    path = tmp_path / "dr.csv"
+    y = np.linspace(-0.01, 0.01, 21)
+    path.write_text("\ufeffy,delta_r\n" + "".join(f"{a!r},{0.3 * a!r}\n" for a in y.tolist()), encoding="utf-8")
+    code, out, err = cli("conicity", "--delta-r", path, "--amplitudes", "3 mm", "--format", "json")
+    assert code == 0, err
+    path.write_text("y,delta_r\n-1_0e-3,-0.003\n0,0\n0.01,0.003\n")
+    code, _, err = cli("conicity", "--delta-r", path)
+    assert code == 2 and "row 2" in err, err
+    code, _, err = cli("study", "wheelset", "--vary", "lateral_stiffness=1e6:2e6:\uff13")
+    assert code == 2 and "digits 0-9" in err, err

@@ -50,7 +50,7 @@ def test_a_measured_profile_from_csv(tmp_path):
     ("s,f\n-0.01,0\n0.02,0\n0.01,0\n", "must increase strictly"),
     ("s,f\n0.001,0\n0.002,0\n0.003,0\n", "both sides of the taping line"),
     ("s,f\n-0.01,0\n0.01,0\n", "at least three points"),
-    ("s,f\n-0.01,0\n0,nan\n0.01,0\n", "finite"),
+    ("s,f\n-0.01,0\n0,nan\n0.01,0\n", "row 3"),
 ])
 def test_bad_profiles_are_refused(tmp_path, text, fragment):
     path = tmp_path / "p.csv"

@@ -60,16 +60,34 @@ class _Closed:
 
 class _SafeStream:
     """A text stream that escapes control characters (:data:`_CONTROLS`) and, where its encoding
-    cannot show the tables' symbols, writes them in ASCII words (the rest replaced)."""
+    cannot show the tables' symbols, writes them in ASCII words (the rest replaced).  A failed
+    write to standard output raises :class:`_StdoutClosed` (told apart from other files' errors)."""
 
-    def __init__(self, stream, encoding: str | None):
-        self._stream, self._encoding = stream, encoding
+    def __init__(self, stream, encoding: str | None, stdout: bool = False):
+        self._stream, self._encoding, self._stdout = stream, encoding, stdout
 
     def write(self, text: str) -> int:
         safe = text.translate(_CONTROLS)
         if self._encoding is not None:
             safe = safe.translate(_ASCII).encode(self._encoding, "replace").decode(self._encoding)
-        return self._stream.write(safe)
+        if not self._stdout:
+            return self._stream.write(safe)
+        try:
+            return self._stream.write(safe)
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            raise _StdoutClosed(exc.errno, exc.strerror or str(exc)) from None
+
+    def flush(self) -> None:
+        if not self._stdout:
+            return self._stream.flush()
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            raise _StdoutClosed(exc.errno, exc.strerror or str(exc)) from None
 
     def write_control(self, text: str) -> int:
         """Write the program's own control characters (a progress bar's carriage return) as they are."""
@@ -87,7 +105,7 @@ def _plain_streams() -> dict:
         stream = getattr(sys, name)
         if stream is None:                 # closed by the caller (">&-")
             old[name] = stream
-            setattr(sys, name, _SafeStream(_Closed(name), None))
+            setattr(sys, name, _SafeStream(_Closed(name), None, stdout=name == "stdout"))
             continue
         encoding = getattr(stream, "encoding", None) or "ascii"
         try:
@@ -96,7 +114,7 @@ def _plain_streams() -> dict:
         except (UnicodeEncodeError, LookupError):
             fallback = encoding if _known(encoding) else "ascii"
         old[name] = stream
-        setattr(sys, name, _SafeStream(stream, fallback))
+        setattr(sys, name, _SafeStream(stream, fallback, stdout=name == "stdout"))
     return old
 
 
@@ -884,14 +902,8 @@ def _terminate_as_interrupt():
 
 
 class _StdoutClosed(OSError):
-    """Standard output was closed before the command started (``railstab ... >&-``)."""
-
-
-def _is_stdout_error(exc: OSError) -> bool:
-    import errno
-
-    return isinstance(exc, _StdoutClosed) or exc.errno in (errno.ENOSPC, errno.EBADF, errno.EIO, errno.EDQUOT,
-                                                            errno.EFBIG)
+    """Standard output cannot take the results: closed before the command started
+    (``railstab ... >&-``), or its file is full."""
 
 
 def _silence_stdout() -> None:
@@ -964,9 +976,7 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # e.g. piped into head
         _silence_stdout()
         return EXIT_OK
-    except OSError as exc:
-        if not _is_stdout_error(exc):
-            raise
+    except _StdoutClosed as exc:
         _silence_stdout()
         return _fail(f"cannot write the results to standard output ({exc.strerror or exc})")
     except KeyboardInterrupt as exc:      # Ctrl-C or SIGTERM: further ones must not cut the exit short

@@ -58,7 +58,7 @@ def check_memory(estimate: float, what: str, per_unit: float | None = None, unit
         return
     fits = f"; at most about {int(budget // per_unit):,} {unit} fit" if per_unit else ""
     raise RequestError(f"{what}: would need about {_size(estimate)} of memory, more than the "
-                       f"{_size(budget)} allowed (half of this machine's){fits}")
+                       f"{_size(budget)} a request may plan to hold on this machine{fits}")
 
 
 def _size(b: float) -> str:

@@ -18,7 +18,7 @@ from functools import lru_cache
 from .errors import ModelError
 
 __all__ = ["DIMENSIONS", "to_si", "parse_quantity", "parse_value", "parse_number", "parse_request_value",
-           "parse_speed", "parse_range", "describe", "dimension_words", "UNITS", "MIN_SPEED", "MAX_SPEED"]
+           "parse_speed", "parse_range", "describe", "dimension_words", "csv_number", "UNITS", "MIN_SPEED", "MAX_SPEED"]
 
 # name -> (dimensionality as {base: exponent}, SI unit shown in messages)
 DIMENSIONS: dict[str, tuple[dict[str, int], str]] = {
@@ -182,6 +182,8 @@ def parse_value(text: str) -> tuple[float, tuple[tuple[str, int], ...] | None]:
             dims[k] = dims.get(k, 0) + e * power
     if not math.isfinite(value):
         raise ValueError("a number too large")
+    if value == 0.0 and re.search("[1-9]", re.split("[eE]", text.strip())[0].split()[0] if text.strip() else ""):
+        raise ValueError(f"{text.strip()!r} is too small for floating point in SI units (it would be read as 0)")
     return float(value), tuple(sorted((k, v) for k, v in dims.items() if v))
 
 
@@ -286,6 +288,20 @@ def parse_request_value(value, what: str, dimension: str | None = None):
         return float(value), None
     except (OverflowError, TypeError, ValueError):
         raise RequestError(f"{what}: expected a finite number, got one too large or not a real number") from None
+
+
+def csv_number(cell: str) -> float:
+    """A number in a data file's cell: one number by the strict grammar, no unit (SI).
+
+    Raises
+    ------
+    ValueError
+        For anything else (digit grouping, other scripts' digits, nan, a unit).
+    """
+    value, dims = parse_value(cell.strip())
+    if dims is not None:
+        raise ValueError(f"a unit in {cell.strip()!r}: the file's numbers are SI")
+    return value
 
 
 def dimension_words(dims) -> str:

@@ -70,8 +70,6 @@ ZERO_DOUBT = 1e3
 
 METHODS = ("projector", "nullspace")
 
-#: Accepted speeds, m/s (creep terms scale with 1/V).
-
 
 def check_speeds(speeds) -> np.ndarray:
     """Speeds as a float array (m/s), each within MIN_SPEED to MAX_SPEED.

@@ -68,10 +68,9 @@ def parse_vary(text: str) -> Axis:
     if len(parts) not in (3, 4) or (len(parts) == 4 and parts[3].strip() not in ("log", "lin")):
         raise RequestError(f"--vary {name}: expected START:STOP:N[:log], got {spec!r}")
     start, stop = _ends(parts[0], parts[1], f"--vary {name}")
-    try:
-        n = int(parts[2])
-    except ValueError:
-        raise RequestError(f"--vary {name}: N must be an integer, got {parts[2]!r}") from None
+    if not re.fullmatch(r"[0-9]+", parts[2].strip()):
+        raise RequestError(f"--vary {name}: N must be an integer (digits 0-9), got {parts[2]!r}")
+    n = int(parts[2])
     if n < 1:
         raise RequestError(f"--vary {name}: N must be at least 1, got {n}")
     _check_size(n, 1, f"--vary {name}: {n} values")

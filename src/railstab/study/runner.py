@@ -44,11 +44,20 @@ class _Output:
         self.fh = self.writer = None
         if self.path is None:
             return
+        if self.path.name.lower().endswith(".partial.csv"):
+            raise RequestError(f"--output: {str(self.path)!r}: names ending in .partial.csv are the chunk files of "
+                               "Parquet studies; choose another name")
+        kind = self.path.suffix.lower()          # of the name given (a symlink may point anywhere)
+        if kind not in (".csv", ".parquet"):
+            raise RequestError(f"--output: expected a .csv or .parquet file, got {str(self.path)!r}")
+        # the lock and the fingerprint belong to the file itself, not to one of its names (a symlink)
+        self.path = self.path.resolve() if self.path.exists() or self.path.is_symlink() else \
+            self.path.parent.resolve() / self.path.name
         if self.path.is_dir():
             raise RequestError(f"--output: {str(self.path)!r} is a folder; give a file name (.csv or .parquet)")
         if not self.path.parent.exists():
             raise RequestError(f"--output: the folder {str(self.path.parent)!r} does not exist")
-        if self.path.suffix.lower() == ".parquet":
+        if kind == ".parquet":
             try:
                 import pyarrow  # noqa: F401
             except ImportError:
@@ -56,8 +65,6 @@ class _Output:
             # chunks go to a CSV beside it as they finish (resumable); the Parquet file is written when
             # every point is done
             self.parquet, self.path = self.path, self.path.with_name(self.path.name + ".partial.csv")
-        elif self.path.suffix.lower() != ".csv":
-            raise RequestError(f"--output: expected a .csv or .parquet file, got {str(self.path)!r}")
         final = self.parquet or self.path
         for f in (final, self.path):
             if f.exists() and not f.is_file():     # a FIFO would block, a device never holds the results
@@ -198,7 +205,7 @@ def _keep_finished(pending: dict, out, results) -> None:
             results.put(rec["point"], rec)
         try:
             out.write(recs)
-        except OSError:      # the error that stopped the study may be the disk's
+        except (OSError, RequestError):      # the error that stopped the study may be the disk's
             return
 
 
@@ -365,6 +372,10 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float | None =
                                                                 100.0 if vmax is None else vmax, tol, verify)
     ev.check()
     names, points = _check_points(names, points)
+    taken = [n for n in names if n in ev.columns or n == "point"]
+    if taken:
+        raise RequestError(f"--vary/--sample {taken[0]}: the name of a column of the study's output "
+                           f"({', '.join(ev.columns)}, point); rename the parameter")
     overrides = check_overrides(overrides)
     if progress is not None and not callable(progress):
         raise RequestError(f"progress: expected a callable progress(done, total), got {progress!r}")

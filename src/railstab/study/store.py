@@ -178,7 +178,7 @@ def _parse_row(r, head, names, columns, floats, n, size, points):
         except ValueError:
             return None, f"{name} = {v!r} is not a number"
         if points is not None and rec[name] != points[p, k]:
-            return None, f"{name} = {v} differs from point {p}'s value {points[p, k]!r}"
+            return None, f"{name} = {v} differs from point {p}'s value {float(points[p, k])!r}"
     for c, v in zip(columns, r[n:-1]):
         if c in floats:
             try:
@@ -196,14 +196,18 @@ def _parse_row(r, head, names, columns, floats, n, size, points):
 def rewrite_rows(path: Path, head: list[str], records, names, columns, floats) -> None:
     """Replace a CSV file by the header and ``records`` (atomically: a kill leaves the old or the new file)."""
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(head)
-        for rec in records:
-            w.writerow(row(rec, names, columns, floats))
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh, lineterminator="\n")
+            w.writerow(head)
+            for rec in records:
+                w.writerow(row(rec, names, columns, floats))
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise RequestError(f"--output {path}: the rows kept cannot be written back ({tmp.name}: {exc.strerror}); "
+                           "the file is unchanged") from None
 
 
 def fingerprint(points: np.ndarray, model_digest: str, variant, overrides, names, settings: list) -> str:
@@ -238,12 +242,15 @@ def write_parquet(path: Path, names, points: np.ndarray, columns: StudyColumns, 
 def parquet_to_csv(path: Path, csv_path: Path, head: list[str], names, columns, floats) -> None:
     import pyarrow.parquet as pq
 
-    table = pq.read_table(path).to_pylist()
-    with open(csv_path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(head)
-        for rec in table:
-            w.writerow(row(rec, names, columns, floats))
+    try:
+        table = pq.read_table(path).to_pylist()
+        with open(csv_path, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh, lineterminator="\n")
+            w.writerow(head)
+            for rec in table:
+                w.writerow(row(rec, names, columns, floats))
+    except OSError as exc:
+        raise RequestError(f"--resume: {path} cannot be read back into {csv_path.name} ({exc})") from None
 
 
 class OutputLock:
@@ -298,10 +305,14 @@ class OutputLock:
 
     def write(self, stamp: str) -> None:
         """Replace the fingerprint (synced)."""
-        os.ftruncate(self.fd, 0)
-        os.lseek(self.fd, 0, os.SEEK_SET)
-        os.write(self.fd, (stamp + "\n").encode())
-        os.fsync(self.fd)
+        try:
+            os.ftruncate(self.fd, 0)
+            os.lseek(self.fd, 0, os.SEEK_SET)
+            os.write(self.fd, (stamp + "\n").encode())
+            os.fsync(self.fd)
+        except OSError as exc:
+            raise RequestError(f"--output: the study's fingerprint {self.path.name} cannot be written "
+                               f"({exc.strerror})") from None
 
     def release(self) -> None:
         """Unlock (closing the descriptor); idempotent."""

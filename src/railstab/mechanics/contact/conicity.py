@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import RequestError
+from ...units import csv_number
 
 __all__ = ["RollingRadiusDifference", "EquivalentConicity", "equivalent_conicity", "METHODS",
            "DEFAULT_AMPLITUDES"]
@@ -104,7 +105,7 @@ class RollingRadiusDifference:
         """
         path = Path(path)
         try:
-            text = path.read_text(encoding="utf-8")
+            text = path.read_text(encoding="utf-8-sig")         # a byte-order mark (spreadsheets write one) is dropped
         except (OSError, UnicodeDecodeError) as exc:
             raise RequestError(f"--delta-r {path}: cannot be read ({exc})") from None
         rows = [r for r in csv.reader(text.splitlines()) if r and any(c.strip() for c in r)]
@@ -116,10 +117,10 @@ class RollingRadiusDifference:
             if len(r) != 2:
                 raise RequestError(f"--delta-r {path}: row {k}: expected two numbers (y, delta_r), got {r!r}")
             try:
-                y.append(float(r[0]))
-                d.append(float(r[1]))
-            except ValueError:
-                raise RequestError(f"--delta-r {path}: row {k}: expected two numbers in m, got {r!r}") from None
+                y.append(csv_number(r[0]))
+                d.append(csv_number(r[1]))
+            except ValueError as exc:
+                raise RequestError(f"--delta-r {path}: row {k}: expected two numbers in m, got {r!r} ({exc})") from None
         return cls(y, d, source=f"--delta-r {path}")
 
     def __call__(self, y) -> np.ndarray:
@@ -164,6 +165,23 @@ class RollingRadiusDifference:
         h = self.y[k + 1] - self.y[k]
         d0, d1 = self.delta_r[k], self.delta_r[k + 1]
         return self._s[k] + d0 * t + (d1 - d0) * t * t / (2 * h)
+
+    def rise(self, y, top) -> np.ndarray:
+        """S(top) − S(y) = ∫ Δr from y to top (m²), exact, and without the cancellation of two
+        large S values: the part within the intervals of y and top is taken locally."""
+        y, top = np.broadcast_arrays(np.asarray(y, dtype=float), np.asarray(top, dtype=float))
+        nodes, d, s = self.y, self.delta_r, self._s
+
+        def piece(x):
+            k = np.clip(np.searchsorted(nodes, x, side="right") - 1, 0, nodes.size - 2)
+            t = x - nodes[k]
+            h = nodes[k + 1] - nodes[k]
+            return k, d[k] * t + (d[k + 1] - d[k]) * t * t / (2 * h)
+
+        k, local = piece(y)
+        k2, local2 = piece(top)
+        whole = np.where(k2 == k, 0.0, s[k2] - s[k])         # the intervals in between (none if the same)
+        return whole + (local2 - local)
 
     def _inverse(self, level: np.ndarray, right: bool) -> np.ndarray:
         """y on one side of y0 with S(y) = level (S is monotone on each side)."""
@@ -217,6 +235,7 @@ class RollingRadiusDifference:
         amp = np.asarray(amplitudes, dtype=float).reshape(-1)
         top = self._top()
         reach = self.reach("integration")
+        free = self.free_play()
         if (amp > reach * (1 + 1e-12)).any():
             raise RequestError(f"{self.source}: an amplitude of {amp.max() * 1e3:.4g} mm leaves the table (it covers "
                                f"amplitudes up to {reach * 1e3:.4g} mm about the equilibrium at "
@@ -228,7 +247,20 @@ class RollingRadiusDifference:
             below = span < 2 * amp
             lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
         level = 0.5 * (lo + hi)
-        return self._inverse(level, False), self._inverse(level, True)
+        y1, y2 = self._inverse(level, False), self._inverse(level, True)
+        inside = amp <= free               # within a plateau of Δr = 0: no restoring force, the motion is free
+        return np.where(inside, self.equilibrium - amp, y1), np.where(inside, self.equilibrium + amp, y2)
+
+    def free_play(self) -> float:
+        """Half the width of the plateau of Δr = 0 about the equilibrium (m; 0 for a Δr that
+        crosses zero at a point): amplitudes within it meet no restoring force."""
+        left = np.flatnonzero((self.y < self.equilibrium) & (self.delta_r < 0))
+        right = np.flatnonzero((self.y > self.equilibrium) & (self.delta_r > 0))
+        if not left.size or not right.size:
+            return 0.0
+        a, b = self.y[left[-1] + 1], self.y[right[0] - 1]      # the outermost zeros of the plateau
+        return float(max(0.0, 0.5 * (b - a))) if self.delta_r[left[-1] + 1] == 0 and \
+            self.delta_r[right[0] - 1] == 0 else 0.0
 
 
 @dataclass
@@ -319,15 +351,22 @@ def _gauss_legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
 def _integration(d: RollingRadiusDifference, amp: np.ndarray) -> np.ndarray:
     y1, y2 = d.turning_points(amp)
     theta, weight = _gauss_legendre(QUADRATURE_NODES)
-    theta = theta * (np.pi / 2)                           # nodes on (-π/2, π/2)
-    weight = weight * (np.pi / 2)
-    c, h = 0.5 * (y1 + y2), 0.5 * (y2 - y1)
-    y = c[:, None] + h[:, None] * np.sin(theta)[None, :]
-    gap = d.potential(y2)[:, None] - d.potential(y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        f = h[:, None] * np.cos(theta)[None, :] / np.sqrt(np.maximum(gap, 0.0))
-    integral = (f * weight).sum(axis=1)
-    return np.pi ** 2 / integral ** 2
+    theta = (theta + 1) * (np.pi / 4)                     # nodes on (0, π/2)
+    weight = weight * (np.pi / 4)
+    y0 = d.equilibrium
+    integral = np.zeros_like(amp)
+    # each half from y0 to its own turning point, y = y0 + (end - y0) sin θ, the gap taken from that
+    # end (exact there, where it vanishes): the two ends' levels S(y1) = S(y2) agree only to round-off
+    for end in (y2, y1):
+        h = end - y0
+        y = y0 + h[:, None] * np.sin(theta)[None, :]
+        gap = np.abs(d.rise(y, end[:, None]))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = np.abs(h)[:, None] * np.cos(theta)[None, :] / np.sqrt(gap)
+        integral += (np.where(np.isfinite(f), f, 0.0) * weight).sum(axis=1)
+    with np.errstate(divide="ignore"):
+        tan = np.pi ** 2 / integral ** 2
+    return np.where(amp <= d.free_play(), 0.0, tan)     # within the free play: no oscillation (tan γe = 0)
 
 
 def _check_reach(d: RollingRadiusDifference, amp: np.ndarray, method: str) -> None:

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import RequestError
+from ...units import csv_number
 
 __all__ = ["WheelProfile", "RailProfile", "s1002", "uic60", "rail_from_csv", "wheel_profile", "rail_profile",
            "WHEEL_PROFILES", "RAIL_PROFILES"]
@@ -118,7 +119,7 @@ class WheelProfile:
         """
         path = Path(path)
         try:
-            rows = [r for r in csv.reader(path.read_text(encoding="utf-8").splitlines()) if r]
+            rows = [r for r in csv.reader(path.read_text(encoding="utf-8-sig").splitlines()) if r]
         except (OSError, UnicodeDecodeError) as exc:
             raise RequestError(f"wheel profile {path}: cannot be read ({exc})") from None
         if not rows or [c.strip() for c in rows[0]] != ["s", "f"]:
@@ -126,7 +127,7 @@ class WheelProfile:
         s, f = [], []
         for k, r in enumerate(rows[1:], start=2):
             try:
-                a, b = (float(x) for x in r)
+                a, b = (csv_number(x) for x in r)
             except ValueError:
                 raise RequestError(f"wheel profile {path}: row {k}: expected two numbers in m, got {r!r}") from None
             s.append(a)
@@ -251,7 +252,7 @@ def rail_from_csv(path, name: str | None = None, inclination: float = 0.0) -> Ra
     """
     path = Path(path)
     try:
-        rows = [r for r in csv.reader(path.read_text(encoding="utf-8").splitlines()) if r]
+        rows = [r for r in csv.reader(path.read_text(encoding="utf-8-sig").splitlines()) if r]
     except (OSError, UnicodeDecodeError) as exc:
         raise RequestError(f"rail profile {path}: cannot be read ({exc})") from None
     if not rows or [c.strip() for c in rows[0]] != ["u", "z"]:
@@ -259,7 +260,7 @@ def rail_from_csv(path, name: str | None = None, inclination: float = 0.0) -> Ra
     data = []
     for k, r in enumerate(rows[1:], start=2):
         try:
-            data.append([float(x) for x in r])
+            data.append([csv_number(x) for x in r])
         except ValueError:
             data = None
         if data is None or len(data[-1]) != 2:
