@@ -110,3 +110,41 @@ def test_the_command_lines(cli, tmp_path):
     ]:
         code, _, err = cli(*argv)
         assert code == 2 and fragment in err, (argv, err)
+
+
+def test_a_model_takes_its_conicity_from_profiles(tmp_path):
+    from railstab import critical_speed, load_model
+    from railstab.errors import ModelError
+
+    text = (__import__("pathlib").Path(__file__).parents[1] / "src" / "railstab" / "models" / "wheelset.toml").read_text()
+    contact = ('contact = { wheel = "S1002", rail = "60E1", inclination = "1:40", gauge = "1435 mm", '
+               'back_to_back = "1360 mm" }\nlinearize = { amplitude = "3 mm" }')
+    path = tmp_path / "w.toml"
+    path.write_text(text.replace("conicity = 0.15                 # chosen", contact))
+    m = load_model(path)
+    ws = m.wheelsets[0]
+    geo = contact_geometry(s1002(), uic60(), rolling_radius=ws.rolling_radius)
+    expected = equivalent_conicity(geo.rolling_radius_difference(), [3e-3]).equivalent_conicity[0]
+    assert ws.conicity == expected and "at 3 mm, integration" in ws.conicity_origin
+    same = load_model("wheelset", overrides=[("wheelsets.ws.conicity", float(expected))])
+    assert critical_speed(m, 1.0, 100.0).critical_speed == critical_speed(same, 1.0, 100.0).critical_speed
+    # a wheel profile file next to the model, and the centred linearization
+    s = np.linspace(-70e-3, 60e-3, 131)
+    (tmp_path / "cone.csv").write_text("s,f\n" + "".join(f"{a!r},{-0.05 * a!r}\n" for a in s.tolist()))
+    path.write_text(text.replace("conicity = 0.15                 # chosen", contact.replace('"S1002"', '"cone.csv"')
+                                 .replace('{ amplitude = "3 mm" }', '"centred"')))
+    lam = load_model(path).wheelsets[0].conicity
+    assert 0.05 < lam < 0.055                      # the cone's, raised by the roll (1 / (1 - lam r0 / e))
+    for edit, fragment in [
+        (lambda t: t.replace("conicity = 0.15                 # chosen", contact + "\nconicity = 0.1"), "not both"),
+        (lambda t: t.replace("conicity = 0.15                 # chosen", 'conicity = 0.1\nlinearize = "centred"'),
+         "linearize belongs to a contact"),
+        (lambda t: t.replace("conicity = 0.15                 # chosen", contact.split("\n")[0]), "missing: linearize"),
+        (lambda t: t.replace("conicity = 0.15                 # chosen", contact.replace('"1:40"', '"40"')),
+         "inclination"),
+        (lambda t: t.replace("conicity = 0.15                 # chosen", contact.replace('"S1002"', '"S1003"')),
+         "neither a built-in profile"),
+    ]:
+        path.write_text(edit(text))
+        with pytest.raises(ModelError, match=fragment):
+            load_model(path)

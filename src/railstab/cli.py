@@ -761,16 +761,12 @@ def _amplitudes(text: str) -> list[float]:
 
 
 def _inclination(text: str) -> float:
-    """``1:40`` -> 0.025; ``none`` or ``0`` -> 0; a plain number is the tangent itself."""
-    import re
+    from .mechanics.contact.profiles import parse_inclination
 
-    t = text.strip()
-    if t in ("none", "0"):
-        return 0.0
-    m = re.fullmatch(r"1:([0-9]+(?:\.[0-9]*)?)", t)
-    if m and float(m.group(1)) > 0:
-        return 1.0 / float(m.group(1))
-    raise RequestError(f"--inclination: expected 1:N (1:40, 1:20) or none, got {text!r}")
+    try:
+        return parse_inclination(text)
+    except RequestError as exc:
+        raise RequestError(f"--{exc}") from None
 
 
 def _length(text: str, name: str) -> float:

@@ -86,6 +86,8 @@ class Wheelset(Body):
         user's: positive restores.
     creep_origin : str
         How f11, f22 were obtained, for reports.
+    conicity_origin : str
+        How the conicity was obtained when it comes from profiles ("" when given), for reports.
     """
 
     spin_inertia: float = 0.0
@@ -97,6 +99,7 @@ class Wheelset(Body):
     gravitational_lateral: float = 0.0
     gravitational_yaw: float = 0.0
     creep_origin: str = ""
+    conicity_origin: str = ""
 
     @property
     def is_wheelset(self) -> bool:

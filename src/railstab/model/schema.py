@@ -11,6 +11,7 @@ parameters, ``-name``), remembering which parameters every key went through; the
 from __future__ import annotations
 
 import difflib
+import functools
 import math
 import re
 from typing import Any, Mapping
@@ -33,8 +34,10 @@ MODEL_KEYS = ("name", "speed", "description", "source", "default_variant")
 _BODY_KEYS = ("name", "label", "mass", "yaw_inertia", "dofs", "description")
 _WHEELSET_KEYS = (
     "name", "label", "mass", "yaw_inertia", "spin_inertia", "dofs", "rolling_radius",
-    "half_contact_distance", "conicity", "creep", "gravitational_stiffness", "description",
+    "half_contact_distance", "conicity", "creep", "gravitational_stiffness", "description", "contact", "linearize",
 )
+_CONTACT_KEYS = ("wheel", "rail", "inclination", "gauge", "back_to_back")
+_LINEARIZE_KEYS = ("amplitude", "method")
 _CONNECTION_KEYS = ("name", "between", "at", "stiffness", "damping", "rigid", "description")
 _CONSTRAINT_KEYS = ("name", "terms", "description")
 
@@ -344,9 +347,19 @@ def validate_wheelset(entry, res, source, where) -> Wheelset:
     r = _positive(res, entry.get("rolling_radius"), "length", source, f"{where}.rolling_radius", "the rolling radius")
     s = _positive(res, entry.get("half_contact_distance"), "length", source, f"{where}.half_contact_distance",
                   "the half contact distance")
-    if entry.get("conicity") is None:
-        raise ModelError("missing: the conicity is needed", source, f"{where}.conicity")
-    lam = res(entry["conicity"], "dimensionless", f"{where}.conicity")
+    conicity_origin = ""
+    if "contact" in entry:
+        if entry.get("conicity") is not None:
+            raise ModelError("give either conicity or contact (profiles), not both", source, f"{where}.conicity")
+        lam, conicity_origin = _conicity_from_profiles(entry, res, r, source, where)
+    else:
+        if "linearize" in entry:
+            raise ModelError("linearize belongs to a contact from profiles (contact = {wheel, rail, ...})", source,
+                             f"{where}.linearize")
+        if entry.get("conicity") is None:
+            raise ModelError("missing: the conicity is needed (or contact = {wheel, rail, ...} and linearize)",
+                             source, f"{where}.conicity")
+        lam = res(entry["conicity"], "dimensionless", f"{where}.conicity")
     if lam < 0:
         raise ModelError(f"the conicity must not be negative, got {lam:g}", source, f"{where}.conicity")
     if "creep" not in entry:
@@ -360,7 +373,81 @@ def validate_wheelset(entry, res, source, where) -> Wheelset:
     return Wheelset(name=name, label=label, mass=mass, yaw_inertia=yaw, dofs=dofs, dof_labels=dof_labels,
                     spin_inertia=spin,
                     rolling_radius=r, half_contact_distance=s, conicity=lam, f11=f11, f22=f22,
-                    gravitational_lateral=g_lat, gravitational_yaw=g_yaw, creep_origin=origin)
+                    gravitational_lateral=g_lat, gravitational_yaw=g_yaw, creep_origin=origin,
+                    conicity_origin=conicity_origin)
+
+
+def _profile_name(value, source, key) -> str:
+    """A built-in profile's name, or a CSV file (relative to the model file's folder)."""
+    from pathlib import Path
+
+    if not isinstance(value, str) or not value.strip():
+        raise ModelError(f"expected a profile name (S1002, 60E1) or a CSV file, got {value!r}", source, key)
+    path = Path(value)
+    if not path.is_absolute() and not source.endswith("(bundled)") and (Path(source).parent / path).is_file():
+        return str(Path(source).parent / path)
+    return value
+
+
+def _conicity_from_profiles(entry, res, r0, source, where) -> tuple[float, str]:
+    """The wheelset's conicity from its wheel and rail profiles: the equivalent conicity at
+    ``linearize.amplitude`` (EN 15302, ``linearize.method``), or the slope of Δr at the centred
+    position (``linearize = "centred"``)."""
+    from ..errors import RequestError
+    from ..mechanics.contact.profiles import parse_inclination
+
+    contact = _table(entry["contact"], source, f"{where}.contact")
+    check_keys(contact, _CONTACT_KEYS, source, f"{where}.contact")
+    for k in ("wheel", "rail"):
+        if k not in contact:
+            raise ModelError(f"missing: contact.{k} (a profile name or a CSV file)", source, f"{where}.contact")
+    wheel = _profile_name(contact["wheel"], source, f"{where}.contact.wheel")
+    rail = _profile_name(contact["rail"], source, f"{where}.contact.rail")
+    try:
+        incl = parse_inclination(contact.get("inclination", "1:40"))
+    except RequestError as exc:
+        raise ModelError(str(exc), source, f"{where}.contact.inclination") from None
+    gauge = res(contact.get("gauge", "1435 mm"), "length", f"{where}.contact.gauge")
+    b2b = res(contact.get("back_to_back", "1360 mm"), "length", f"{where}.contact.back_to_back")
+    lin = entry.get("linearize")
+    if lin is None:
+        raise ModelError('missing: linearize = { amplitude = "3 mm" } (the equivalent conicity at an amplitude) or '
+                         'linearize = "centred" (the slope of the rolling-radius difference at the centre)', source,
+                         f"{where}.linearize")
+    if lin == "centred":
+        amplitude, method = None, "centred"
+    else:
+        lin = _table(lin, source, f"{where}.linearize")
+        check_keys(lin, _LINEARIZE_KEYS, source, f"{where}.linearize")
+        if "amplitude" not in lin:
+            raise ModelError("missing: linearize.amplitude", source, f"{where}.linearize")
+        amplitude = res(lin["amplitude"], "length", f"{where}.linearize.amplitude")
+        method = lin.get("method", "integration")
+        if not amplitude > 0:
+            raise ModelError(f"the amplitude must be positive, got {amplitude:g}", source, f"{where}.linearize.amplitude")
+    try:
+        lam = _profile_conicity(wheel, rail, incl, gauge, b2b, r0, amplitude, method)
+    except RequestError as exc:
+        raise ModelError(str(exc), source, f"{where}.contact") from None
+    how = f"at {amplitude * 1e3:g} mm, {method}" if amplitude is not None else "centred"
+    return lam, (f"equivalent conicity {lam:.4g} of {contact['wheel']} on {contact['rail']} "
+                 f"{contact.get('inclination', '1:40')} (gauge {gauge * 1e3:g}, back-to-back {b2b * 1e3:g} mm) {how}")
+
+
+@functools.lru_cache(maxsize=64)
+def _profile_conicity(wheel, rail, inclination, gauge, back_to_back, r0, amplitude, method) -> float:
+    from ..mechanics.contact.conicity import equivalent_conicity
+    from ..mechanics.contact.geometry import contact_geometry
+    from ..mechanics.contact.profiles import rail_profile, wheel_profile
+
+    w, r = wheel_profile(wheel), rail_profile(rail)
+    kw = dict(gauge=gauge, back_to_back=back_to_back, rolling_radius=r0, inclination=inclination)
+    if amplitude is None:             # the slope of delta r at the centre: 2 lambda = d(delta r)/dy
+        h = 0.05e-3
+        g = contact_geometry(w, r, y=[-h, 0.0, h], **kw)
+        return float((g.delta_r[2] - g.delta_r[0]) / (4 * h))
+    g = contact_geometry(w, r, **kw)
+    return float(equivalent_conicity(g.rolling_radius_difference(), [amplitude], method).equivalent_conicity[0])
 
 
 def _point(value, res, source, key) -> tuple[float, float]:

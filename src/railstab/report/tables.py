@@ -212,7 +212,7 @@ def check_report(model: Model, form: Formulation) -> dict:
                     "dofs": list(b.dofs)} for b in model.bodies],
         "wheelsets": [{"name": w.name, "f11": w.f11, "f22": w.f22, "conicity": w.conicity,
                        "rolling_radius": w.rolling_radius, "half_contact_distance": w.half_contact_distance,
-                       "creep": w.creep_origin} for w in model.wheelsets],
+                       "creep": w.creep_origin, "conicity_origin": w.conicity_origin} for w in model.wheelsets],
         "connections": [{"name": c.name, "between": list(c.between), "rigid": list(c.rigid),
                          "stiffness": dict(c.stiffness), "damping": dict(c.damping)} for c in model.connections],
         "constraints": {"rows": int(sm.constraints.shape[0]), "rank": int(form.rank),
@@ -242,6 +242,9 @@ def check_table(report: dict) -> str:
                 for w in r["wheelsets"]]
         lines.append(_table(("wheelset", "f11 (N)", "f22 (N)", "conicity", "creep from"), rows,
                             ["<", ">", ">", ">", "<"]))
+        for w in r["wheelsets"]:
+            if w.get("conicity_origin"):
+                lines.append(f"{w['name']}: conicity from profiles: {w['conicity_origin']}")
     lines.append("")
     def values(table, rigid):
         return ", ".join(f"{k}={v:.4g}" for k, v in table.items() if k not in rigid) or "-"

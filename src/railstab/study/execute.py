@@ -80,7 +80,9 @@ def _close_pool(pool, abort: bool) -> None:
         if proc.is_alive():       # pragma: no cover - a worker that ignores SIGTERM
             proc.kill()
             proc.join(1.0)
-    pool.shutdown(wait=False, cancel_futures=True)
+    # with its workers gone the pool's manager thread ends at once: wait for it, so that the
+    # interpreter's exit finds nothing of the pool left to wake (no "Exception ignored" at exit)
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _first(wait):

@@ -25,7 +25,7 @@ from ...errors import RequestError
 from ...units import csv_number
 
 __all__ = ["WheelProfile", "RailProfile", "s1002", "uic60", "rail_from_csv", "wheel_profile", "rail_profile",
-           "WHEEL_PROFILES", "RAIL_PROFILES"]
+           "WHEEL_PROFILES", "RAIL_PROFILES", "parse_inclination"]
 
 # ----------------------------------------------------------------------------- S1002 (Netter), mm
 # bounds of the sections, from the back of the flange (s = -70 mm) to the field side (s = +60 mm)
@@ -303,3 +303,26 @@ def uic60() -> RailProfile:
 
 #: Built-in rail profiles by name (at inclination 0; :meth:`RailProfile.canted` lays them).
 RAIL_PROFILES = {"60E1": uic60, "UIC60": uic60}
+
+
+def parse_inclination(value) -> float:
+    """A rail inclination: ``"1:40"`` -> 0.025, ``"none"`` or 0 -> 0, a number is the tangent itself.
+
+    Raises
+    ------
+    RequestError
+        For anything else.
+    """
+    import re
+
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        if 0 <= value < 0.2:
+            return float(value)
+        raise RequestError(f"inclination: expected the tangent of a small angle (0.025 for 1:40), got {value!r}")
+    t = str(value).strip()
+    if t in ("none", "0"):
+        return 0.0
+    m = re.fullmatch(r"1:([0-9]+(?:\.[0-9]*)?)", t)
+    if m and float(m.group(1)) >= 5:
+        return 1.0 / float(m.group(1))
+    raise RequestError(f"inclination: expected 1:N (1:40, 1:20) or none, got {value!r}")
