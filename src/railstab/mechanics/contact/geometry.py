@@ -229,15 +229,16 @@ def contact_geometry(wheel: WheelProfile, rail: RailProfile, y=None, gauge: floa
         gr, sr, ur = _gaps(wheel, *args, y[rows], roll[rows], -1.0, s)
         return gl, gr, sl, sr, ul, ur
 
-    # secant steps on the difference of the two gaps, on the shifts not yet converged; the
-    # difference changes with the roll about as fast as the contact points' spacing
+    # secant steps on the difference of the two gaps, on the shifts not yet converged; raising
+    # the left side (roll > 0) widens the left gap and narrows the right one, so the difference
+    # grows with the roll at about the contact points' spacing (the first step's slope)
     arm = 0.5 * (back_to_back + gauge)
     everything = np.arange(y.size)
     out = [np.empty(y.size) for _ in range(6)]          # gl, gr, sl, sr, ul, ur
     roll = np.zeros_like(y)
     res = both(roll, everything)
     prev_roll, prev_diff = roll.copy(), res[0] - res[1]
-    roll = roll + prev_diff / (2 * arm)
+    roll = roll - prev_diff / arm
     active = everything
     for _ in range(40):
         res = both(roll, active)
@@ -251,7 +252,7 @@ def contact_geometry(wheel: WheelProfile, rail: RailProfile, y=None, gauge: floa
         step = roll[keep] - prev_roll[keep]
         dd = diff[~done] - prev_diff[keep]
         with np.errstate(divide="ignore", invalid="ignore"):
-            new = np.where(np.abs(dd) > 1e-18, roll[keep] - diff[~done] * step / dd, roll[keep] + diff[~done] / (2 * arm))
+            new = np.where(np.abs(dd) > 1e-18, roll[keep] - diff[~done] * step / dd, roll[keep] - diff[~done] / arm)
         prev_roll[keep], prev_diff[keep] = roll[keep], diff[~done]
         roll[keep] = new
         active = keep
