@@ -27,7 +27,7 @@ import numpy as np
 from ..analysis.critical import CriticalSpeedSolver, SearchSettings, check_range, search
 from ..analysis.critical.solver import check_verify, label_results
 from ..analysis.labels import coordinate_scales, mode_labels
-from ..errors import RailstabError, RequestError
+from ..errors import RailstabError
 from ..linear.eigen import eig_stack, normalise_shapes
 from ..linear.formulation import deflate_stack, null_basis, reduce_stack, split_constraints, zero_structure
 from ..linear.stability import cluster_mask, is_hopf

@@ -30,16 +30,13 @@ For a cone the three agree exactly; for a curved Δr they differ, and the standa
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 
 from ...errors import RequestError
-from ...units import csv_number
 
 __all__ = ["RollingRadiusDifference", "EquivalentConicity", "equivalent_conicity", "METHODS",
            "DEFAULT_AMPLITUDES"]
@@ -103,24 +100,9 @@ class RollingRadiusDifference:
         RequestError
             Naming the file and the row for anything else.
         """
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8-sig")         # a byte-order mark (spreadsheets write one) is dropped
-        except (OSError, UnicodeDecodeError) as exc:
-            raise RequestError(f"--delta-r {path}: cannot be read ({exc})") from None
-        rows = [r for r in csv.reader(text.splitlines()) if r and any(c.strip() for c in r)]
-        if not rows or [c.strip() for c in rows[0]] != ["y", "delta_r"]:
-            raise RequestError(f"--delta-r {path}: expected the header 'y,delta_r' (m), got "
-                               f"{','.join(rows[0]) if rows else 'an empty file'!r}")
-        y, d = [], []
-        for k, r in enumerate(rows[1:], start=2):
-            if len(r) != 2:
-                raise RequestError(f"--delta-r {path}: row {k}: expected two numbers (y, delta_r), got {r!r}")
-            try:
-                y.append(csv_number(r[0]))
-                d.append(csv_number(r[1]))
-            except ValueError as exc:
-                raise RequestError(f"--delta-r {path}: row {k}: expected two numbers in m, got {r!r} ({exc})") from None
+        from .profiles import read_pairs
+
+        y, d = read_pairs(path, ("y", "delta_r"), "--delta-r")
         return cls(y, d, source=f"--delta-r {path}")
 
     def __call__(self, y) -> np.ndarray:

@@ -25,7 +25,38 @@ from ...errors import RequestError
 from ...units import csv_number
 
 __all__ = ["WheelProfile", "RailProfile", "s1002", "uic60", "rail_from_csv", "wheel_profile", "rail_profile",
-           "WHEEL_PROFILES", "RAIL_PROFILES", "parse_inclination"]
+           "WHEEL_PROFILES", "RAIL_PROFILES", "parse_inclination", "read_pairs"]
+
+def read_pairs(path, header: tuple[str, str], what: str) -> tuple[np.ndarray, np.ndarray]:
+    """Two columns of numbers (SI, by the strict grammar) from a CSV file with the given header;
+    a byte-order mark (spreadsheets write one) is dropped.
+
+    Raises
+    ------
+    RequestError
+        Naming ``what`` (the option or kind of file), the file and the row.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RequestError(f"{what} {path}: cannot be read ({exc})") from None
+    rows = [r for r in csv.reader(text.splitlines()) if r and any(c.strip() for c in r)]
+    if not rows or [c.strip() for c in rows[0]] != list(header):
+        got = ",".join(rows[0]) if rows else "an empty file"
+        raise RequestError(f"{what} {path}: expected the header '{','.join(header)}' (m), got {got!r}")
+    a, b = [], []
+    for k, r in enumerate(rows[1:], start=2):
+        try:
+            if len(r) != 2:
+                raise ValueError("two columns expected")
+            x, y = csv_number(r[0]), csv_number(r[1])
+        except ValueError as exc:
+            raise RequestError(f"{what} {path}: row {k}: expected two numbers in m, got {r!r} ({exc})") from None
+        a.append(x)
+        b.append(y)
+    return np.array(a, dtype=float), np.array(b, dtype=float)
+
 
 # ----------------------------------------------------------------------------- S1002 (Netter), mm
 # bounds of the sections, from the back of the flange (s = -70 mm) to the field side (s = +60 mm)
@@ -117,22 +148,8 @@ class WheelProfile:
         RequestError
             Naming the file and the row.
         """
-        path = Path(path)
-        try:
-            rows = [r for r in csv.reader(path.read_text(encoding="utf-8-sig").splitlines()) if r]
-        except (OSError, UnicodeDecodeError) as exc:
-            raise RequestError(f"wheel profile {path}: cannot be read ({exc})") from None
-        if not rows or [c.strip() for c in rows[0]] != ["s", "f"]:
-            raise RequestError(f"wheel profile {path}: expected the header 's,f' (m)")
-        s, f = [], []
-        for k, r in enumerate(rows[1:], start=2):
-            try:
-                a, b = (csv_number(x) for x in r)
-            except ValueError:
-                raise RequestError(f"wheel profile {path}: row {k}: expected two numbers in m, got {r!r}") from None
-            s.append(a)
-            f.append(b)
-        return cls(name or path.name, np.array(s), np.array(f))
+        s, f = read_pairs(path, ("s", "f"), "wheel profile")
+        return cls(name or Path(path).name, s, f)
 
     def flange(self) -> dict[str, float]:
         """The flange dimensions of EN 15313, m: ``height`` (the flange tip above the taping line),
@@ -250,23 +267,8 @@ def rail_from_csv(path, name: str | None = None, inclination: float = 0.0) -> Ra
     RequestError
         Naming the file and the row.
     """
-    path = Path(path)
-    try:
-        rows = [r for r in csv.reader(path.read_text(encoding="utf-8-sig").splitlines()) if r]
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RequestError(f"rail profile {path}: cannot be read ({exc})") from None
-    if not rows or [c.strip() for c in rows[0]] != ["u", "z"]:
-        raise RequestError(f"rail profile {path}: expected the header 'u,z' (m)")
-    data = []
-    for k, r in enumerate(rows[1:], start=2):
-        try:
-            data.append([csv_number(x) for x in r])
-        except ValueError:
-            data = None
-        if data is None or len(data[-1]) != 2:
-            raise RequestError(f"rail profile {path}: row {k}: expected two numbers in m, got {r!r}")
-    arr = np.array(data, dtype=float).reshape(-1, 2)
-    return RailProfile(name or path.name, arr[:, 0], arr[:, 1], inclination)
+    u, z = read_pairs(path, ("u", "z"), "rail profile")
+    return RailProfile(name or Path(path).name, u, z, inclination)
 
 
 def wheel_profile(name_or_file) -> WheelProfile:
