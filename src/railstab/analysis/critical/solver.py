@@ -7,7 +7,6 @@ or on the projector's; a design study searches thousands of points with the same
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from ...errors import RequestError
