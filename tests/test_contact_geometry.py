@@ -107,6 +107,7 @@ def test_the_command_lines(cli, tmp_path):
         (["contact", "--wheel", "S1002", "--rail", "60E1", "--shift", "80 mm"], "end of the wheel profile"),
         (["conicity", "--delta-r", csv_path, "--wheel", "S1002", "--rail", "60E1"], "either --delta-r"),
         (["conicity"], "either --delta-r"),
+        (["conicity", "--wheel", "S1002", "--rail", "60E1", "--amplitudes", "12 mm"], "(to the flange contact)"),
     ]:
         code, _, err = cli(*argv)
         assert code == 2 and fragment in err, (argv, err)

@@ -82,11 +82,19 @@ class ContactGeometry:
                 f"y {self.y[0] * 1e3:g} to {self.y[-1] * 1e3:g} mm, {int(self.jumps.sum())} jumps)")
 
     def rolling_radius_difference(self):
-        """Δr(y) as a :class:`~railstab.mechanics.contact.conicity.RollingRadiusDifference`."""
+        """Δr(y) as a :class:`~railstab.mechanics.contact.conicity.RollingRadiusDifference`, up to
+        the shifts where the contact angles are steepest (the flanks of the flanges): beyond them a
+        rigid wheel climbs its rail, which is no lateral motion an equivalent conicity describes."""
         from .conicity import RollingRadiusDifference
 
-        return RollingRadiusDifference(self.y, self.delta_r, source=f"Δr of {self.settings.get('wheel')} on "
-                                                                   f"{self.settings.get('rail')}")
+        right_side = self.y <= 0
+        lo = int(np.flatnonzero(right_side)[np.argmax(self.angle_right[right_side])]) if right_side.any() else 0
+        left_side = self.y >= 0
+        hi = int(np.flatnonzero(left_side)[np.argmax(self.angle_left[left_side])]) if left_side.any() else -1
+        keep = slice(lo, hi + 1 if hi >= 0 else None)
+        return RollingRadiusDifference(self.y[keep], self.delta_r[keep],
+                                       source=f"Δr of {self.settings.get('wheel')} on {self.settings.get('rail')} "
+                                              "(to the flange contact)")
 
     _COLUMNS = ("y", "roll", "rise", "s_left", "s_right", "u_left", "u_right", "r_left", "r_right", "angle_left",
                 "angle_right", "delta_r")
