@@ -151,15 +151,18 @@ class ContactGeometry:
 
 
 def _gap_at(wheel, rail, half_back, half_gauge, u_gauge, r0, y, roll, side, s):
-    """Vertical gap between a wheel and its rail at profile coordinates ``s`` (per shift: (K, m)),
-    and the rail's u there."""
+    """Vertical gap between a wheel and its rail at profile coordinates ``s`` (the same for every
+    shift: (m,), or per shift: (K, m)), and the rail's u there.  Beyond the rail head's sides the
+    rail is taken 1 m deep: no smallest gap is ever there."""
     lat = side * (half_back + (s - wheel.s[0]))
     vert = -(r0 + np.interp(s, wheel.s, wheel.f))
+    if s.ndim == 1:
+        lat, vert = lat[None, :], vert[None, :]
     c, sn = np.cos(roll)[:, None], np.sin(roll)[:, None]
     world_y = y[:, None] + c * lat - sn * vert
     world_z = r0 + sn * lat + c * vert
     u = side * (world_y - side * half_gauge) + u_gauge            # the rail's lateral coordinate (outwards)
-    return world_z + rail(u), u                                    # the rail's surface is at Z = -depth
+    return world_z + np.interp(u, rail.u, rail.z, left=1.0, right=1.0), u     # the rail's surface: Z = -depth
 
 
 def _gaps(wheel, rail, half_back, half_gauge, u_gauge, r0, y, roll, side, s):
@@ -168,7 +171,7 @@ def _gaps(wheel, rail, half_back, half_gauge, u_gauge, r0, y, roll, side, s):
     :data:`SAMPLE`-spaced samples about it, refined by a parabola through the three about the
     smallest."""
     args = (wheel, rail, half_back, half_gauge, u_gauge, r0, y, roll, side)
-    coarse, _ = _gap_at(*args, np.broadcast_to(s, (y.size, s.size)))
+    coarse, _ = _gap_at(*args, s)
     k = np.argmin(coarse, axis=1)
     h = s[1] - s[0]
     offsets = np.arange(-h, h + 0.5 * SAMPLE, SAMPLE)
