@@ -5,6 +5,8 @@ distance and flange thickness puts it."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -19,9 +21,9 @@ def _cone(lam):
     return WheelProfile(f"cone {lam}", s, -lam * s)
 
 
-def _narrow_crown(radius=1e-3, slope=5.0):
+def _narrow_crown(radius=1e-3, slope=5.0, half_width=20e-3):
     # z = sqrt(rho^2 + k^2 u^2) - rho: a crown of radius rho / k^2 at the top, flanks of slope k
-    u = np.linspace(-20e-3, 20e-3, 8001)
+    u = np.linspace(-half_width, half_width, 8001)
     rho = radius * slope ** 2
     return RailProfile("narrow crown", u, np.sqrt(rho ** 2 + (slope * u) ** 2) - rho)
 
@@ -149,3 +151,33 @@ def test_a_model_takes_its_conicity_from_profiles(tmp_path):
         path.write_text(edit(text))
         with pytest.raises(ModelError, match=fragment):
             load_model(path)
+
+
+def test_contact_patches_are_hertz_ellipses_of_the_curvatures_at_the_contact_points():
+    from railstab.mechanics.contact.creep import hertz_contact, kalker_coefficients
+
+    load, E, nu = 60e3, 2.1e11, 0.28
+    radius, k = 30e-3, 10.0
+    rail = _narrow_crown(radius=radius, slope=k, half_width=40e-3)
+    rho = radius * k * k
+
+    def crown_radius(u):               # of z = sqrt(rho^2 + k^2 u^2) - rho, at u
+        z1 = k * k * u / math.sqrt(rho ** 2 + (k * u) ** 2)
+        z2 = k * k * rho ** 2 / (rho ** 2 + (k * u) ** 2) ** 1.5
+        return (1 + z1 * z1) ** 1.5 / z2
+
+    s = np.linspace(-70e-3, 60e-3, 2601)
+    for wheel, transverse in ((_cone(0.02), math.inf),
+                              (WheelProfile("hollow tread, 0.3 m", s, 0.3 - np.sqrt(0.3 ** 2 - s ** 2)), -0.3)):
+        g = contact_geometry(wheel, rail, y=[0.0, 2e-3], inclination=0.0)
+        p = g.contact_patches(wheel, rail, load, E, nu)
+        for i in range(2):
+            exact = hertz_contact(load, float(g.r_left[i]), crown_radius(float(g.u_left[i])), E, nu,
+                                  wheel_transverse_radius=transverse)
+            assert p["a_left"][i] == pytest.approx(exact.a, rel=2e-3), wheel.name
+            assert p["b_left"][i] == pytest.approx(exact.b, rel=2e-3), wheel.name
+            assert (p["c11_left"][i], p["c22_left"][i]) == pytest.approx(
+                kalker_coefficients(exact.a / exact.b, nu), rel=2e-3)
+    # the hollow tread widens the ellipse against the cone's
+    cone = contact_geometry(_cone(0.02), rail, y=[0.0], inclination=0.0).contact_patches(_cone(0.02), rail, load)
+    assert p["b_left"][0] > cone["b_left"][0]

@@ -380,6 +380,8 @@ def _add_contact(sub) -> None:
     ct.add_argument("--shift", default="15 mm", metavar="LENGTH", help="the lateral shift runs from -SHIFT to "
                     "+SHIFT (default 15 mm)")
     ct.add_argument("--step", default="0.1 mm", metavar="LENGTH", help="step of the shift (default 0.1 mm)")
+    ct.add_argument("--normal-load", metavar="FORCE", help="load of each wheel on its rail (e.g. '60 kN'): adds "
+                    "Hertz's contact ellipse (a, b) and Kalker's C11, C22 at each contact point")
     ct.add_argument("--format", choices=("table", "json", "csv"), default="table", help="output format (default table)")
     ct.add_argument("--plot", metavar="FILE", help="Δr, roll and contact angle against the shift, and the contact "
                     "points on the profiles (png, svg, pdf)")
@@ -804,12 +806,27 @@ def _cmd_contact(args) -> int:
         raise RequestError(f"--shift/--step: expected 1 to 100000 steps each way, got {n}")
     y = np.round(np.arange(-n, n + 1) * step, 12)
     geo = _geometry(args, y, _length(args.rolling_radius, "--rolling-radius"))
+    patches = None
+    if args.normal_load is not None:
+        from .mechanics.contact.profiles import rail_profile, wheel_profile
+        from .units import to_si
+
+        try:
+            load = to_si(args.normal_load, "force")
+        except ModelError as exc:
+            raise RequestError(f"--normal-load: {exc.message}") from None
+        if not load > 0:
+            raise RequestError(f"--normal-load: expected a positive force, got {args.normal_load!r}")
+        patches = geo.contact_patches(wheel_profile(args.wheel), rail_profile(args.rail), load)
     if args.format == "json":
-        print(to_json(geo.to_dict()))
+        doc = geo.to_dict()
+        if patches is not None:
+            doc["patches"] = {k: v.tolist() for k, v in patches.items()}
+        print(to_json(doc))
     elif args.format == "csv":
-        sys.stdout.write(geo.to_csv())
+        sys.stdout.write(geo.to_csv(patches))
     else:
-        print(contact_table(geo))
+        print(contact_table(geo, patches=patches))
     if args.plot:
         _agg()
         _save(geo.plot(), args.plot)

@@ -539,7 +539,11 @@ def conicity_table(res, at_3mm: dict | None = None, defaulted: bool = False) -> 
     return out
 
 
-def contact_table(geo, every: float = 1e-3) -> str:
+def _nan(x: float) -> str:
+    return "" if x != x else f"{x:.4g}"
+
+
+def contact_table(geo, every: float = 1e-3, patches: dict | None = None) -> str:
     """The contact geometry every ``every`` m of shift (and at the jumps), with the flange contact.
 
     Parameters
@@ -547,6 +551,9 @@ def contact_table(geo, every: float = 1e-3) -> str:
     geo : railstab.mechanics.contact.geometry.ContactGeometry
     every : float
         Spacing of the rows shown, m (the JSON and CSV outputs have every shift).
+    patches : dict, optional
+        :meth:`~railstab.mechanics.contact.geometry.ContactGeometry.contact_patches`: the left
+        wheel's ellipse and Kalker's coefficients are shown.
     """
     st = geo.settings
     head = (f"contact geometry: {st['wheel']} on {st['rail']}, gauge {st['gauge'] * 1e3:g} mm, back-to-back "
@@ -558,10 +565,17 @@ def contact_table(geo, every: float = 1e-3) -> str:
     for i in np.flatnonzero(show):
         rows.append([f"{geo.y[i] * 1e3:.2f}", f"{geo.delta_r[i] * 1e3:.4f}", f"{geo.roll[i] * 1e3:.4f}",
                      f"{geo.rise[i] * 1e3:.4f}", f"{geo.s_left[i] * 1e3:.2f}", f"{geo.s_right[i] * 1e3:.2f}",
-                     f"{math.degrees(geo.angle_left[i]):.2f}", f"{math.degrees(geo.angle_right[i]):.2f}",
-                     "jump" if geo.jumps[i] else ""])
-    out = head + "\n" + _table(["y (mm)", "Δr (mm)", "roll (mrad)", "rise (mm)", "s_L (mm)", "s_R (mm)",
-                                "angle_L (°)", "angle_R (°)", ""], rows, [">"] * 8 + ["<"])
+                     f"{math.degrees(geo.angle_left[i]):.2f}", f"{math.degrees(geo.angle_right[i]):.2f}"]
+                    + ([_nan(patches["a_left"][i] * 1e3), _nan(patches["b_left"][i] * 1e3),
+                        _nan(patches["c11_left"][i]), _nan(patches["c22_left"][i])] if patches else [])
+                    + ["jump" if geo.jumps[i] else ""])
+    names = ["y (mm)", "Δr (mm)", "roll (mrad)", "rise (mm)", "s_L (mm)", "s_R (mm)", "angle_L (°)", "angle_R (°)"]
+    if patches:
+        names += ["a_L (mm)", "b_L (mm)", "C11_L", "C22_L"]
+    out = head + "\n" + _table(names + [""], rows, [">"] * len(names) + ["<"])
+    if patches:
+        out += "\n\na_L, b_L: Hertz's semi-axes (rolling direction, lateral) of the left wheel's contact; C11_L, C22_L " \
+               "Kalker's coefficients; blank where the contact is not Hertzian (conformal, or out of Kalker's table)"
     flange = geo.flange_contact()
     out += "\n\nflange contact (a contact angle of 60° or more) from |y| = " + (
         f"{flange * 1e3:.2f} mm" if flange is not None else "beyond the range")

@@ -19,6 +19,7 @@ are flagged.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -99,12 +100,16 @@ class ContactGeometry:
     _COLUMNS = ("y", "roll", "rise", "s_left", "s_right", "u_left", "u_right", "r_left", "r_right", "angle_left",
                 "angle_right", "delta_r")
 
-    def to_csv(self) -> str:
-        """One row per shift: the columns of :meth:`to_dict` (m and rad) and ``jump`` (0/1)."""
-        lines = [",".join(self._COLUMNS + ("jump",))]
+    def to_csv(self, patches: dict | None = None) -> str:
+        """One row per shift: the columns of :meth:`to_dict` (m and rad), ``jump`` (0/1), and those of
+        :meth:`contact_patches` when given."""
+        extra = tuple(patches) if patches else ()
+        lines = [",".join(self._COLUMNS + ("jump",) + extra)]
         cols = [getattr(self, k).tolist() for k in self._COLUMNS]
+        more = [patches[k].tolist() for k in extra]
         for i, j in enumerate(self.jumps.tolist()):
-            lines.append(",".join(repr(c[i]) for c in cols) + f",{int(j)}")
+            tail = "".join("," + ("" if c[i] != c[i] else repr(c[i])) for c in more)
+            lines.append(",".join(repr(c[i]) for c in cols) + f",{int(j)}" + tail)
         return "\n".join(lines) + "\n"
 
     def flange_contact(self, angle: float = np.radians(60.0)):
@@ -144,10 +149,72 @@ class ContactGeometry:
                      f"{st.get('back_to_back', 0) * 1e3:g} mm, inclination {st.get('inclination', 0):.4g}", fontsize=10)
         return fig
 
+    def contact_patches(self, wheel: WheelProfile, rail: RailProfile, normal_load: float,
+                        youngs_modulus: float = 2.1e11, poisson: float = 0.28) -> dict:
+        """Hertz's contact ellipses and Kalker's coefficients at every contact point.
+
+        The curvatures of the two profiles at their contact points (second differences over
+        ±:data:`CURVATURE_STEP`, as curvatures of the profile curves, so they hold on a flange too)
+        with the rolling radius give Hertz's ellipse (:func:`~railstab.mechanics.contact.creep.hertz_contact`)
+        and Kalker's C11, C22 (:func:`~railstab.mechanics.contact.creep.kalker_coefficients`).
+        Where the two profiles are conformal (no positive relative curvature) or the ellipse is out
+        of Kalker's table, the entries are NaN: that contact is not Hertzian.
+
+        Parameters
+        ----------
+        wheel, rail : WheelProfile, RailProfile
+            The profiles this geometry was computed with.
+        normal_load : float
+            Load of each wheel on its rail, N.
+        youngs_modulus, poisson : float
+            Of wheel and rail steel (defaults 210 GPa, 0.28).
+
+        Returns
+        -------
+        dict
+            ``a_left``, ``b_left``, ``c11_left``, ``c22_left`` and the same ``_right`` (m, -),
+            one per shift.
+        """
+        from .creep import hertz_contact, kalker_coefficients
+
+        laid = rail.canted(self.settings["inclination"])
+        out = {}
+        for side, s_c, u_c, r_c in (("left", self.s_left, self.u_left, self.r_left),
+                                    ("right", self.s_right, self.u_right, self.r_right)):
+            k_w = _curvature(wheel.s, wheel.f, s_c)          # > 0: the tread hollow across (concave)
+            k_r = _curvature(laid.u, laid.z, u_c)            # > 0: the head convex
+            cols = {name: np.full(s_c.size, np.nan) for name in ("a", "b", "c11", "c22")}
+            for i in range(s_c.size):
+                rail_radius = 1.0 / k_r[i] if k_r[i] > 1e-9 else 1e9
+                wheel_radius = -1.0 / k_w[i] if abs(k_w[i]) > 1e-9 else math.inf
+                try:
+                    h = hertz_contact(normal_load, float(r_c[i]), rail_radius, youngs_modulus, poisson,
+                                      wheel_transverse_radius=wheel_radius)
+                    c11, c22 = kalker_coefficients(h.a / h.b, poisson)
+                except (ValueError, RequestError):
+                    continue
+                cols["a"][i], cols["b"][i], cols["c11"][i], cols["c22"][i] = h.a, h.b, c11, c22
+            out.update({f"{k}_{side}": v for k, v in cols.items()})
+        return out
+
     def to_dict(self) -> dict:
         keys = ("y", "roll", "rise", "s_left", "s_right", "u_left", "u_right", "r_left", "r_right", "angle_left",
                 "angle_right", "delta_r", "jumps")
         return {"settings": dict(self.settings), **{k: getattr(self, k).tolist() for k in keys}}
+
+
+#: Half-width of the second differences that give a profile's curvature at a contact point, m.
+CURVATURE_STEP = 0.5e-3
+
+
+def _curvature(x: np.ndarray, f: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Curvature f'' / (1 + f'^2)^(3/2) of a tabulated profile at ``at``, by differences over
+    ±:data:`CURVATURE_STEP` (positive where the profile bends upwards: f'' > 0)."""
+    h = CURVATURE_STEP
+    fm, f0, fp = (np.interp(at + d, x, f) for d in (-h, 0.0, h))
+    d1 = (fp - fm) / (2 * h)
+    d2 = (fp - 2 * f0 + fm) / (h * h)
+    return d2 / (1 + d1 * d1) ** 1.5
 
 
 def _gap_at(wheel, rail, half_back, half_gauge, u_gauge, r0, y, roll, side, s):
