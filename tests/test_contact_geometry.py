@@ -37,7 +37,7 @@ def test_a_cone_on_narrow_crowns_has_the_conicity_of_the_knife_edge_formula_with
     expected = 2 * lam * g.y / (1 - lam * r0 / e)  # the roll r0 * phi moves both contacts the same way
     assert g.delta_r == pytest.approx(expected, rel=2e-4, abs=1e-12)
     assert g.roll == pytest.approx(g.delta_r / (2 * e), rel=2e-4, abs=1e-15)   # both contacts at crown height
-    assert not g.jumps.any()
+    assert not g.jumps.any() and not g.two_point.any()
     tan = equivalent_conicity(g.rolling_radius_difference(), [1e-3, 3e-3]).equivalent_conicity
     assert tan == pytest.approx(lam / (1 - lam * r0 / e), rel=2e-4)
 
@@ -67,6 +67,9 @@ def test_s1002_on_60e1_symmetric_and_flange_contact_beyond_the_free_play():
     flange = g.y[np.degrees(g.angle_left) > 60]
     assert 5e-3 < flange.min() < 7.5e-3
     assert g.jumps.any()                                               # the well-known jumps of this pair
+    # each jump of the contact point on the tread happens where a second point of the wheel touches
+    for k in np.flatnonzero(g.jumps & (np.abs(g.y) < 5.5e-3)):
+        assert g.two_point[k - 1] or g.two_point[k], g.y[k]
 
 
 def test_contact_that_leaves_the_profiles_is_refused():

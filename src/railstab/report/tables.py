@@ -580,4 +580,8 @@ def contact_table(geo, every: float = 1e-3, patches: dict | None = None) -> str:
     out += "\n\nflange contact (a contact angle of 60° or more) from |y| = " + (
         f"{flange * 1e3:.2f} mm" if flange is not None else "beyond the range")
     out += f"; {int(geo.jumps.sum())} jumps of a contact point (more than 1 mm along the wheel between shifts)"
+    two = geo.y[geo.two_point]
+    if two.size:
+        out += (f"\ntwo-point contact (a second point within 0.01 mm of touching, 3 mm or more away on the wheel) at "
+                f"{two.size} shifts, |y| from {np.abs(two).min() * 1e3:.2f} to {np.abs(two).max() * 1e3:.2f} mm")
     return out

@@ -61,6 +61,8 @@ class ContactGeometry:
     jumps : ndarray of bool
         Where the contact point of either wheel jumps (moves more than :data:`JUMP` from the
         previous shift).
+    two_point : ndarray of bool
+        Where either wheel touches (or nearly touches) its rail at a second point.
     """
 
     y: np.ndarray
@@ -77,6 +79,9 @@ class ContactGeometry:
     delta_r: np.ndarray
     jumps: np.ndarray
     settings: dict = field(default_factory=dict)
+    #: Where a wheel is near a second contact: another local minimum of its gap, at least
+    #: :data:`TWO_POINT_APART` along the wheel from the contact, within :data:`TWO_POINT_GAP` of touching.
+    two_point: np.ndarray = None
 
     def __repr__(self) -> str:
         return (f"ContactGeometry({self.settings.get('wheel', '?')} on {self.settings.get('rail', '?')}, "
@@ -104,12 +109,13 @@ class ContactGeometry:
         """One row per shift: the columns of :meth:`to_dict` (m and rad), ``jump`` (0/1), and those of
         :meth:`contact_patches` when given."""
         extra = tuple(patches) if patches else ()
-        lines = [",".join(self._COLUMNS + ("jump",) + extra)]
+        lines = [",".join(self._COLUMNS + ("jump", "two_point") + extra)]
         cols = [getattr(self, k).tolist() for k in self._COLUMNS]
         more = [patches[k].tolist() for k in extra]
+        two = self.two_point.tolist()
         for i, j in enumerate(self.jumps.tolist()):
             tail = "".join("," + ("" if c[i] != c[i] else repr(c[i])) for c in more)
-            lines.append(",".join(repr(c[i]) for c in cols) + f",{int(j)}" + tail)
+            lines.append(",".join(repr(c[i]) for c in cols) + f",{int(j)},{int(two[i])}" + tail)
         return "\n".join(lines) + "\n"
 
     def flange_contact(self, angle: float = np.radians(60.0)):
@@ -199,8 +205,27 @@ class ContactGeometry:
 
     def to_dict(self) -> dict:
         keys = ("y", "roll", "rise", "s_left", "s_right", "u_left", "u_right", "r_left", "r_right", "angle_left",
-                "angle_right", "delta_r", "jumps")
+                "angle_right", "delta_r", "jumps", "two_point")
         return {"settings": dict(self.settings), **{k: getattr(self, k).tolist() for k in keys}}
+
+
+#: A second contact counts when its gap is within this of touching, m, ...
+TWO_POINT_GAP = 0.01e-3
+#: ... and it lies at least this far along the wheel from the contact point, m.
+TWO_POINT_APART = 3e-3
+
+
+def _second_contact(gap: np.ndarray, s: np.ndarray, s_contact: np.ndarray) -> np.ndarray:
+    """Whether each shift's wheel has another local minimum of its gap (at the coarse samples
+    ``s``, (K, m)), away from its contact point, within :data:`TWO_POINT_GAP` of touching."""
+    g0, g1, g2 = gap[:, :-2], gap[:, 1:-1], gap[:, 2:]
+    local = (g1 <= g0) & (g1 <= g2)
+    curv = g0 - 2 * g1 + g2
+    with np.errstate(divide="ignore", invalid="ignore"):     # each local minimum's own parabola
+        low = np.where(curv > 0, g1 - (g0 - g2) ** 2 / (8 * curv), g1)
+    low = low - np.where(local, low, np.inf).min(axis=1, keepdims=True)     # against the contact's own gap
+    away = np.abs(s[None, 1:-1] - s_contact[:, None]) >= TWO_POINT_APART
+    return (local & away & (low <= TWO_POINT_GAP)).any(axis=1)
 
 
 #: Half-width of the second differences that give a profile's curvature at a contact point, m.
@@ -236,7 +261,7 @@ def _gaps(wheel, rail, half_back, half_gauge, u_gauge, r0, y, roll, side, s):
     """Smallest vertical gap of one wheel over its rail for each (y, roll), the profile coordinate
     of that smallest gap and the rail's u there: the smallest of the coarse samples ``s``, then
     :data:`SAMPLE`-spaced samples about it, refined by a parabola through the three about the
-    smallest."""
+    smallest; and the coarse gaps (for the two-point check)."""
     args = (wheel, rail, half_back, half_gauge, u_gauge, r0, y, roll, side)
     coarse, _ = _gap_at(*args, s)
     k = np.argmin(coarse, axis=1)
@@ -254,7 +279,7 @@ def _gaps(wheel, rail, half_back, half_gauge, u_gauge, r0, y, roll, side, s):
     g_min = g1 - 0.25 * (g0 - g2) * t
     s_min = fine_s[rows, j] + t * SAMPLE
     u_min = u[rows, j] + t * (u[rows, j + 1] - u[rows, j - 1]) / 2
-    return g_min, s_min, u_min
+    return g_min, s_min, u_min, coarse
 
 
 def contact_geometry(wheel: WheelProfile, rail: RailProfile, y=None, gauge: float = 1.435,
@@ -303,16 +328,17 @@ def contact_geometry(wheel: WheelProfile, rail: RailProfile, y=None, gauge: floa
     args = (laid, 0.5 * back_to_back, 0.5 * gauge, u_g, rolling_radius)
 
     def both(roll, rows):
-        gl, sl, ul = _gaps(wheel, *args, y[rows], roll[rows], 1.0, s)
-        gr, sr, ur = _gaps(wheel, *args, y[rows], roll[rows], -1.0, s)
-        return gl, gr, sl, sr, ul, ur
+        gl, sl, ul, cl = _gaps(wheel, *args, y[rows], roll[rows], 1.0, s)
+        gr, sr, ur, cr = _gaps(wheel, *args, y[rows], roll[rows], -1.0, s)
+        return gl, gr, sl, sr, ul, ur, cl, cr
 
     # secant steps on the difference of the two gaps, on the shifts not yet converged; raising
     # the left side (roll > 0) widens the left gap and narrows the right one, so the difference
     # grows with the roll at about the contact points' spacing (the first step's slope)
     arm = 0.5 * (back_to_back + gauge)
     everything = np.arange(y.size)
-    out = [np.empty(y.size) for _ in range(6)]          # gl, gr, sl, sr, ul, ur
+    out = [np.empty(y.size) for _ in range(6)] + [np.empty((y.size, s.size)) for _ in range(2)]
+    # gl, gr, sl, sr, ul, ur, and the coarse gaps of both wheels at the final roll
     roll = np.zeros_like(y)
     res = both(roll, everything)
     prev_roll, prev_diff = roll.copy(), res[0] - res[1]
@@ -336,7 +362,7 @@ def contact_geometry(wheel: WheelProfile, rail: RailProfile, y=None, gauge: floa
         active = keep
     else:
         raise RequestError("the contact geometry did not converge (the profiles may not meet)")
-    gl, gr, sl, sr, ul, ur = out
+    gl, gr, sl, sr, ul, ur, coarse_l, coarse_r = out
     rise = -gl
     edge = (sl <= wheel.s[0] + SAMPLE) | (sl >= wheel.s[-1] - SAMPLE) | (sr <= wheel.s[0] + SAMPLE) | \
         (sr >= wheel.s[-1] - SAMPLE)
@@ -367,7 +393,8 @@ def contact_geometry(wheel: WheelProfile, rail: RailProfile, y=None, gauge: floa
                            "geometry to speak of)")
     jumps = np.zeros(y.size, dtype=bool)
     jumps[1:] = (np.abs(np.diff(sl)) > JUMP) | (np.abs(np.diff(sr)) > JUMP)
+    two = _second_contact(coarse_l, s, sl) | _second_contact(coarse_r, s, sr)
     settings = {"wheel": wheel.name, "rail": rail.name, "gauge": gauge, "back_to_back": back_to_back,
                 "rolling_radius": rolling_radius, "inclination": inclination}
     return ContactGeometry(y, roll, rise, sl, sr, ul, ur, r_left, r_right, angle_l, angle_r, r_left - r_right, jumps,
-                           settings)
+                           settings, two)
