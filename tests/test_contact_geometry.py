@@ -89,8 +89,9 @@ def test_the_command_lines(cli, tmp_path):
     doc = json.loads(out)
     assert doc["settings"]["inclination"] == 1 / 40 and len(doc["y"]) == 161
     assert doc["delta_r"][80] == 0.0 and doc["delta_r"][-1] > 0.015          # centred; on the flange at +8 mm
-    code, out, err = cli("contact", "--wheel", "S1002", "--rail", "60E1")
+    code, out, err = cli("contact", "--wheel", "S1002", "--rail", "60E1", "--plot", tmp_path / "contact.png")
     assert code == 0 and "flange contact (a contact angle of 60° or more) from |y| = 6." in out, err
+    assert (tmp_path / "contact.png").stat().st_size > 10_000
     code, out, err = cli("conicity", "--wheel", "S1002", "--rail", "60E1", "--amplitudes", "3 mm", "--format", "json")
     assert code == 0, err
     from_profiles = json.loads(out)["equivalent_conicity"][0]

@@ -828,8 +828,10 @@ def _cmd_contact(args) -> int:
     else:
         print(contact_table(geo, patches=patches))
     if args.plot:
+        from .mechanics.contact.profiles import rail_profile, wheel_profile
+
         _agg()
-        _save(geo.plot(), args.plot)
+        _save(geo.plot(wheel=wheel_profile(args.wheel), rail=rail_profile(args.rail)), args.plot)
     return EXIT_OK
 
 

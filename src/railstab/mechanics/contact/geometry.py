@@ -124,8 +124,9 @@ class ContactGeometry:
         hit = (np.abs(self.angle_left) >= angle) | (np.abs(self.angle_right) >= angle)
         return float(np.abs(self.y[hit]).min()) if hit.any() else None
 
-    def plot(self, fig=None):
-        """Δr, roll and contact angles against the shift (mm, mrad, degrees).
+    def plot(self, fig=None, wheel: WheelProfile | None = None, rail: RailProfile | None = None):
+        """Δr, roll and contact angles against the shift (mm, mrad, degrees); with the profiles,
+        the contact points drawn on the left wheel and its rail, coloured by the shift.
 
         Returns
         -------
@@ -133,9 +134,27 @@ class ContactGeometry:
         """
         import matplotlib.pyplot as plt
 
+        both = wheel is not None and rail is not None
         if fig is None:
-            fig = plt.figure(figsize=(11, 4), constrained_layout=True)
-        ax1, ax2, ax3 = fig.subplots(1, 3)
+            fig = plt.figure(figsize=(14.5 if both else 11, 4), constrained_layout=True)
+        axes = fig.subplots(1, 4 if both else 3)
+        ax1, ax2, ax3 = axes[:3]
+        if both:
+            ax4 = axes[3]
+            laid = rail.canted(self.settings["inclination"])
+            ax4.plot(wheel.s * 1e3, wheel.f * 1e3, color="0.3", lw=1, label=f"wheel {wheel.name}: f(s)")
+            top = self.u_left.min(), self.u_left.max()
+            ax4.plot(laid.u * 1e3, -laid.z * 1e3, color="C0", lw=1, label=f"rail {rail.name}: -z(u)")
+            sc = ax4.scatter(self.s_left * 1e3, wheel(self.s_left) * 1e3, c=self.y * 1e3, s=6, cmap="viridis",
+                             zorder=3)
+            ax4.scatter(self.u_left * 1e3, -laid(self.u_left) * 1e3, c=self.y * 1e3, s=6, cmap="viridis", zorder=3)
+            ax4.set_xlabel("s on the wheel, u on the rail (mm)")
+            ax4.set_ylabel("profile (mm)")
+            ax4.set_title("left wheel's contact points", fontsize=9)
+            ax4.set_xlim(min(wheel.s[0], top[0]) * 1e3, max(30.0, top[1] * 1e3 + 5))
+            ax4.set_ylim(-15, 30)
+            ax4.legend(fontsize=7, loc="upper right")
+            fig.colorbar(sc, ax=ax4, label="shift y (mm)")
         mm = self.y * 1e3
         ax1.plot(mm, self.delta_r * 1e3)
         ax1.set_ylabel("Δr = r_left − r_right (mm)")
