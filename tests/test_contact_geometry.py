@@ -185,3 +185,32 @@ def test_contact_patches_are_hertz_ellipses_of_the_curvatures_at_the_contact_poi
     # the hollow tread widens the ellipse against the cone's
     cone = contact_geometry(_cone(0.02), rail, y=[0.0], inclination=0.0).contact_patches(_cone(0.02), rail, load)
     assert p["b_left"][0] > cone["b_left"][0]
+
+
+def test_an_edited_profile_file_changes_the_model_and_is_never_resumed(tmp_path):
+    from railstab import load_model
+    from railstab.errors import ModelError, RequestError
+    from railstab.study import run_study
+
+    text = (__import__("pathlib").Path(__file__).parents[1] / "src" / "railstab" / "models" / "wheelset.toml").read_text()
+    s = np.linspace(-70e-3, 60e-3, 131)
+
+    def write_cone(lam):
+        (tmp_path / "cone.csv").write_text("s,f\n" + "".join(f"{a!r},{-lam * a!r}\n" for a in s.tolist()))
+
+    write_cone(0.05)
+    path = tmp_path / "w.toml"
+    path.write_text(text.replace("conicity = 0.15                 # chosen",
+                                 'contact = { wheel = "cone.csv", rail = "60E1" }\nlinearize = "centred"'))
+    first = load_model(path).wheelsets[0].conicity
+    out = tmp_path / "s.csv"
+    run_study(str(path), ["lateral_stiffness"], [[3e6]], 1.0, 100.0, output=out)
+    write_cone(0.08)                                              # the same model file, another wheel
+    assert load_model(path).wheelsets[0].conicity > first * 1.4   # read again, not taken from a cache
+    with pytest.raises(RequestError, match="another study"):
+        run_study(str(path), ["lateral_stiffness"], [[3e6]], 1.0, 100.0, output=out, resume=True)
+    path.write_text(text.replace("conicity = 0.15                 # chosen",
+                                 'contact = { wheel = "cone.csv", rail = "60E1" }\n'
+                                 'linearize = { amplitude = "3 mm", method = ["x"] }'))
+    with pytest.raises(ModelError, match="linearize.method"):
+        load_model(path)

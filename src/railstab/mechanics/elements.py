@@ -88,6 +88,9 @@ class Wheelset(Body):
         How f11, f22 were obtained, for reports.
     conicity_origin : str
         How the conicity was obtained when it comes from profiles ("" when given), for reports.
+    profile_digests : tuple of (str, str)
+        The profile files the conicity came from and the SHA-256 of their content (for a study's
+        fingerprint and its cache of models).
     """
 
     spin_inertia: float = 0.0
@@ -100,6 +103,7 @@ class Wheelset(Body):
     gravitational_yaw: float = 0.0
     creep_origin: str = ""
     conicity_origin: str = ""
+    profile_digests: tuple = ()
 
     @property
     def is_wheelset(self) -> bool:

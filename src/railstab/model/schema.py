@@ -347,11 +347,11 @@ def validate_wheelset(entry, res, source, where) -> Wheelset:
     r = _positive(res, entry.get("rolling_radius"), "length", source, f"{where}.rolling_radius", "the rolling radius")
     s = _positive(res, entry.get("half_contact_distance"), "length", source, f"{where}.half_contact_distance",
                   "the half contact distance")
-    conicity_origin = ""
+    conicity_origin, profile_digests = "", ()
     if "contact" in entry:
         if entry.get("conicity") is not None:
             raise ModelError("give either conicity or contact (profiles), not both", source, f"{where}.conicity")
-        lam, conicity_origin = _conicity_from_profiles(entry, res, r, source, where)
+        lam, conicity_origin, profile_digests = _conicity_from_profiles(entry, res, r, source, where)
     else:
         if "linearize" in entry:
             raise ModelError("linearize belongs to a contact from profiles (contact = {wheel, rail, ...})", source,
@@ -374,7 +374,7 @@ def validate_wheelset(entry, res, source, where) -> Wheelset:
                     spin_inertia=spin,
                     rolling_radius=r, half_contact_distance=s, conicity=lam, f11=f11, f22=f22,
                     gravitational_lateral=g_lat, gravitational_yaw=g_yaw, creep_origin=origin,
-                    conicity_origin=conicity_origin)
+                    conicity_origin=conicity_origin, profile_digests=profile_digests)
 
 
 def _profile_name(value, source, key) -> str:
@@ -389,7 +389,7 @@ def _profile_name(value, source, key) -> str:
     return value
 
 
-def _conicity_from_profiles(entry, res, r0, source, where) -> tuple[float, str]:
+def _conicity_from_profiles(entry, res, r0, source, where) -> tuple[float, str, tuple]:
     """The wheelset's conicity from its wheel and rail profiles: the equivalent conicity at
     ``linearize.amplitude`` (EN 15302, ``linearize.method``), or the slope of Δr at the centred
     position (``linearize = "centred"``)."""
@@ -423,19 +423,37 @@ def _conicity_from_profiles(entry, res, r0, source, where) -> tuple[float, str]:
             raise ModelError("missing: linearize.amplitude", source, f"{where}.linearize")
         amplitude = res(lin["amplitude"], "length", f"{where}.linearize.amplitude")
         method = lin.get("method", "integration")
+        if method not in ("integration", "harmonic", "regression"):
+            raise ModelError(f"expected integration, harmonic or regression, got {method!r}", source,
+                             f"{where}.linearize.method")
         if not amplitude > 0:
             raise ModelError(f"the amplitude must be positive, got {amplitude:g}", source, f"{where}.linearize.amplitude")
+    digests = (file_digest(wheel), file_digest(rail))
     try:
-        lam = _profile_conicity(wheel, rail, incl, gauge, b2b, r0, amplitude, method)
+        lam = _profile_conicity(wheel, rail, digests, incl, gauge, b2b, r0, amplitude, method)
     except RequestError as exc:
         raise ModelError(str(exc), source, f"{where}.contact") from None
     how = f"at {amplitude * 1e3:g} mm, {method}" if amplitude is not None else "centred"
     return lam, (f"equivalent conicity {lam:.4g} of {contact['wheel']} on {contact['rail']} "
-                 f"{contact.get('inclination', '1:40')} (gauge {gauge * 1e3:g}, back-to-back {b2b * 1e3:g} mm) {how}")
+                 f"{contact.get('inclination', '1:40')} (gauge {gauge * 1e3:g}, back-to-back {b2b * 1e3:g} mm) {how}"), \
+        tuple((name, d) for name, d in zip((wheel, rail), digests) if d)
+
+
+def file_digest(name: str) -> str:
+    """SHA-256 of a profile file's content ("" for a built-in profile): it keys the cache below and
+    enters a study's fingerprint, so an edited profile is never taken for the old one."""
+    import hashlib
+    from pathlib import Path
+
+    path = Path(name)
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else ""
+    except OSError:
+        return ""
 
 
 @functools.lru_cache(maxsize=64)
-def _profile_conicity(wheel, rail, inclination, gauge, back_to_back, r0, amplitude, method) -> float:
+def _profile_conicity(wheel, rail, digests, inclination, gauge, back_to_back, r0, amplitude, method) -> float:
     from ..mechanics.contact.conicity import equivalent_conicity
     from ..mechanics.contact.geometry import contact_geometry
     from ..mechanics.contact.profiles import rail_profile, wheel_profile

@@ -150,12 +150,20 @@ def base_model(source, variant, overrides):
     ms = ModelSource.read(source)
     key = (ms.digest, ms.label, variant, tuple((k, repr(v)) for k, v in overrides))
     hit = _BASES.get(key)      # never read back after clear(): threads of a Dask worker share it
+    if hit is not None and not _profiles_unchanged(hit):
+        hit = None             # a profile file the model reads was edited: read the model again
     if hit is None:
         hit = model_from_dict(parse_source_text(ms.text, ms.label), source=ms.label, variant=variant,
                               overrides=list(overrides))
         _BASES.clear()
         _BASES[key] = hit
     return hit
+
+
+def _profiles_unchanged(model) -> bool:
+    from ..model.schema import file_digest
+
+    return all(file_digest(path) == digest for w in model.wheelsets for path, digest in w.profile_digests)
 
 
 def evaluate_chunk(evaluator, source, variant, overrides, names, values, indices, fast=True):

@@ -396,7 +396,9 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float | None =
     _check_names(base, names, [getattr(sp, "unit_text", None) for sp in specs] if len(specs) == len(names) else ())
     path = path_note(base, names, fast)
     head = header(names, ev.columns)
-    stamp = fingerprint(points, source.digest, variant, overrides, names, ev.fingerprint())
+    # the model file's content, and that of the profile files its wheelsets read
+    files = [digest for w in base.wheelsets for _, digest in w.profile_digests]
+    stamp = fingerprint(points, source.digest, variant, overrides, names, ev.fingerprint() + [files])
     out = _Output(output, resume, overwrite, head, names, ev, stamp, points)
     try:
         return _run(out, source, names, points, ev, variant, overrides, fast, workers, scheduler, chunk, progress,

@@ -263,8 +263,7 @@ def _curvature(x: np.ndarray, f: np.ndarray, at: np.ndarray) -> np.ndarray:
 
 def _gap_at(wheel, rail, half_back, half_gauge, u_gauge, r0, y, roll, side, s):
     """Vertical gap between a wheel and its rail at profile coordinates ``s`` (the same for every
-    shift: (m,), or per shift: (K, m)), and the rail's u there.  Beyond the rail head's sides the
-    rail is taken 1 m deep: no smallest gap is ever there."""
+    shift: (m,), or per shift: (K, m)), and the rail's u there."""
     lat = side * (half_back + (s - wheel.s[0]))
     vert = -(r0 + np.interp(s, wheel.s, wheel.f))
     if s.ndim == 1:
@@ -273,7 +272,7 @@ def _gap_at(wheel, rail, half_back, half_gauge, u_gauge, r0, y, roll, side, s):
     world_y = y[:, None] + c * lat - sn * vert
     world_z = r0 + sn * lat + c * vert
     u = side * (world_y - side * half_gauge) + u_gauge            # the rail's lateral coordinate (outwards)
-    return world_z + np.interp(u, rail.u, rail.z, left=1.0, right=1.0), u     # the rail's surface: Z = -depth
+    return world_z + rail(u), u                                    # the rail's surface: Z = -depth
 
 
 def _gaps(wheel, rail, half_back, half_gauge, u_gauge, r0, y, roll, side, s):

@@ -181,6 +181,10 @@ WHEEL_PROFILES = {"S1002": s1002}
 
 
 # ----------------------------------------------------------------------------- rails
+#: Depth of a rail beyond its head's sides, m (deeper than any wheel reaches).
+BEYOND_HEAD = 1.0
+
+
 @dataclass(frozen=True)
 class RailProfile:
     """A rail head: its depth z(u) below the top (m, positive down) against the lateral
@@ -214,12 +218,9 @@ class RailProfile:
         object.__setattr__(self, "z", z)
 
     def __call__(self, u) -> np.ndarray:
-        """Depth at ``u`` (m).  Beyond the head's sides the depth grows at 50 m/m: the rail falls
-        away there and no wheel reaches it."""
-        u = np.asarray(u, dtype=float)
-        z = np.interp(u, self.u, self.z)
-        z = np.where(u < self.u[0], self.z[0] + (self.u[0] - u) * 50.0, z)
-        return np.where(u > self.u[-1], self.z[-1] + (u - self.u[-1]) * 50.0, z)
+        """Depth at ``u`` (m); beyond the head's sides the rail is taken :data:`BEYOND_HEAD` deep
+        (it falls away there: no wheel touches it)."""
+        return np.interp(np.asarray(u, dtype=float), self.u, self.z, left=BEYOND_HEAD, right=BEYOND_HEAD)
 
     def canted(self, inclination: float) -> "RailProfile":
         """The same head laid at another inclination (rotated about its top, the new top at 0)."""
