@@ -173,8 +173,8 @@ def test_the_bifurcation_command(cli, tmp_path):
                           (("--range", "80:95", "--max-amplitude", "1e-9 m"), "0.1 mm to 100 mm")):
         code, out, err = cli("bifurcation", "wheelset", *argv)
         assert code == 2 and message in err and "Traceback" not in err, err
-    code, out, err = cli("bifurcation", "paper-18-100", "--range", "1:40")
-    assert code == 2 and "constraints" in err
+    code, out, err = cli("bifurcation", "cooperrider", "--range", "40:90")
+    assert code == 2 and "forces are linear" in err and "Traceback" not in err
 
 
 def test_period_doubling_and_torus_points_are_found_where_multipliers_leave_the_circle():
@@ -231,3 +231,72 @@ def test_quasi_linearization_of_a_model_with_a_default_variant():
     # paper-18-100 applies its default variant SAJ; the quasi-linear models are built from the variant applied
     res = bifurcation("paper-18-100", 1.0, 40.0, variant="nonlinear", method="quasi-linear", max_amplitude=5e-3)
     assert res.estimates["quasi-linear"] is not None
+
+
+def _split_frame_bogie():
+    """The nonlinear Cooperrider bogie with its frame cut in two halves joined by a rigid joint (y
+    and yaw): the same vehicle, written with constraints."""
+    raw = load_model("cooperrider").raw
+    bodies = [dict(b) for b in raw["bodies"]]
+    frame = next(b for b in bodies if b["name"] == "frame")
+    half = dict(frame, name="frame-b", label="the frame's other half", mass="1459.45 kg", yaw_inertia="3390 kg*m^2")
+    frame.update(mass="1459.45 kg", yaw_inertia="3390 kg*m^2")
+    joint = {"name": "frame-joint", "between": ["frame", "frame-b"], "rigid": ["y", "yaw"]}
+    return model_from_dict(dict(raw, bodies=bodies + [half], connections=list(raw["connections"]) + [joint]),
+                           source="split-frame.toml", variant="nonlinear")
+
+
+def test_a_constrained_model_is_shot_in_independent_coordinates_that_meet_its_constraints():
+    field_ = VehicleField(_split_frame_bogie(), independent=["ws1.y"])
+    assert field_.dependent.size == 2 and "ws1.y" in field_.names and "ws1.y'" in field_.names
+    rng = np.random.default_rng(3)
+    x = 1e-3 * rng.standard_normal(field_.size)
+    q, v, u = field_.split(x)
+    assert np.abs(field_.dae.constraints(q)).max() < 1e-14
+    assert np.abs(field_.dae.constraint_jacobian(q) @ v).max() < 1e-14
+    assert np.array_equal(field_.state(q, v, u), x)        # the chart's inverse reads x back exactly
+    # a coordinate the constraints fix cannot be the amplitude coordinate
+    raw = load_model("wheelset").raw
+    held = model_from_dict(dict(raw, constraints=[{"name": "held", "terms": {"ws.y": 1.0}}]), source="held.toml")
+    with pytest.raises(RequestError, match="the constraints fix ws.y"):
+        VehicleField(held, independent=["ws.y"])
+
+
+@pytest.mark.parametrize("name, speed", [("paper-18-100", 27.78), ("manchester-3d", 40.0)])
+def test_the_field_of_a_constrained_model_has_the_linear_analysis_eigenvalues(name, speed):
+    # the field's Jacobian (finite differences of the accelerations in independent coordinates)
+    # against the linear analysis (the projector formulation on all coordinates with L): every
+    # non-zero eigenvalue of one is an eigenvalue of the other; the zero ones (the spins, the
+    # translation along the track, the rolling) are the symmetries the field pins
+    from railstab.analysis.bifurcation.hopf import _jacobian
+    from railstab.analysis.modal import modes
+
+    model = load_model(name)
+    field_ = VehicleField(model, independent=["ws1.y"])
+    field_eig = np.linalg.eigvals(_jacobian(field_, np.zeros(field_.size), speed, np.ones(field_.size)))
+    linear = np.array([m.eigenvalue for m in modes(model, speed=speed).modes])
+    linear = linear[np.abs(linear) > 1e-3]
+    assert field_eig.size == linear.size
+    for lam in linear:
+        assert np.abs(field_eig - lam).min() < 1e-4 * abs(lam)
+    assert np.abs(field_eig).min() > 1e-3                     # no neutral direction left
+
+
+def test_the_same_bogie_with_and_without_constraints_has_the_same_periodic_orbits():
+    # a second formulation: the split frame's orbit of 1 mm (the chart, the constrained DAE) is the
+    # one-piece frame's
+    from railstab.analysis.critical.solver import critical_speed
+
+    out = []
+    for model in (load_model("cooperrider", variant="nonlinear"), _split_frame_bogie()):
+        field_ = VehicleField(model, independent=["ws1.y"])
+        k, phase = field_.names.index("ws1.y"), field_.names.index("ws1.y'")
+        hopf = hopf_point(field_, critical_speed(model, 40, 90).critical.speed, np.ones(field_.size))
+        q = np.abs(hopf.eigenvector)
+        orbit = first_orbit(field_, hopf, 1e-3, k, phase, np.maximum(q / q[k], 0.05) * 1e-3)
+        assert orbit.trivial < 1e-4 and orbit.residual < 1e-6
+        out.append(orbit)
+    one, split = out
+    assert split.parameter == pytest.approx(one.parameter, rel=1e-6)
+    assert split.period == pytest.approx(one.period, rel=1e-6)
+    assert split.max_floquet == pytest.approx(one.max_floquet, abs=2e-3)

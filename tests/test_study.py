@@ -392,3 +392,37 @@ def test_cli_study_of_the_damping(cli):
     assert doc["points"][-1]["damping_ratio"] < 0 < doc["points"][0]["damping_ratio"]
     code, _, err = cli("study", "cooperrider", "--speed", "150 km/h", "--vary", "conicity=0.1:0.3:3")
     assert code == 2 and "--speed is for --quantity damping" in err
+
+
+def test_a_study_of_the_nonlinear_critical_speed_records_each_points_bifurcation(tmp_path, cli):
+    # each record is the one-model bifurcation at its point; the study resumes, and refuses to
+    # complete a file computed by another method
+    from railstab import RequestError
+    from railstab.analysis.bifurcation import bifurcation
+    from railstab.study import NonlinearCriticalSpeeds
+
+    out = tmp_path / "nl.csv"
+    pts = np.array([[0.12], [0.15], [0.2]])
+    names = ["wheelsets.*.saturation.friction"]
+    ev = NonlinearCriticalSpeeds(40.0, 90.0, method="quasi-linear", max_amplitude=5e-3)
+    st = run_study("cooperrider", names, pts, 40.0, 90.0, variant="nonlinear", evaluator=ev, output=out, chunk=1)
+    assert st.quantity == "nonlinear_critical_speed" and st.statuses == ["ok"] * 3
+    for (mu,), rec in zip(pts, st.records):
+        model = load_model("cooperrider", variant="nonlinear", overrides=[(names[0], mu)])
+        one = bifurcation(model, 40.0, 90.0, method="quasi-linear", max_amplitude=5e-3)
+        assert rec["nonlinear_critical_speed"] == one.estimates["quasi-linear"]
+        assert rec["linear_critical_speed"] == pytest.approx(63.126, abs=2e-3) and rec["label"]
+    lines = out.read_text().splitlines()
+    out.write_text("\n".join(lines[:2]) + "\n")            # interrupted after one point
+    with pytest.raises(RequestError, match="written by another study"):
+        run_study("cooperrider", names, pts, 40.0, 90.0, variant="nonlinear", output=out, resume=True,
+                  evaluator=NonlinearCriticalSpeeds(40.0, 90.0, method="brute-force", max_amplitude=5e-3))
+    again = run_study("cooperrider", names, pts, 40.0, 90.0, variant="nonlinear", evaluator=ev, output=out,
+                      resume=True)
+    assert again.evaluated == 2 and again.records == st.records
+    code, text, err = cli("study", "cooperrider", "--variant", "nonlinear", "--vary", f"{names[0]}=0.12:0.15:2",
+                          "--range", "40:90", "--quantity", "nonlinear-critical-speed", "--method", "quasi-linear",
+                          "--max-amplitude", "5 mm")
+    assert code == 0 and "v1 (km/h)" in text and "nonlinear critical speed" in text, err
+    code, _, err = cli("study", "cooperrider", "--vary", "conicity=0.1:0.2:2", "--method", "ramp")
+    assert code == 2 and "--quantity nonlinear-critical-speed" in err

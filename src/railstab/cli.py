@@ -309,9 +309,17 @@ def _add_study(sub) -> None:
     st.add_argument("--seed", type=_integer, default=0, help="seed of the design (default 0)")
     st.add_argument("--indices", action="store_true", help="first-order and total Sobol' indices "
                     "(samples x (parameters + 2) evaluations; --samples a power of 2)")
-    st.add_argument("--quantity", choices=("critical-speed", "damping"), default="critical-speed",
-                    help="what each point computes: the critical speed in --range (default), or the least "
-                         "damping ratio of the oscillatory modes at --speed")
+    st.add_argument("--quantity", choices=("critical-speed", "damping", "nonlinear-critical-speed"),
+                    default="critical-speed",
+                    help="what each point computes: the critical speed in --range (default), the least "
+                         "damping ratio of the oscillatory modes at --speed, or the nonlinear critical speed in "
+                         "--range by --method (railstab bifurcation; seconds to minutes a point)")
+    st.add_argument("--method", choices=("continuation", "brute-force", "ramp", "quasi-linear"),
+                    help="--quantity nonlinear-critical-speed: the bifurcation method (default continuation)")
+    st.add_argument("--coordinate", help="--quantity nonlinear-critical-speed: the amplitude's coordinate "
+                    "(default: the first wheelset's y)")
+    st.add_argument("--max-amplitude", metavar="LENGTH", help="--quantity nonlinear-critical-speed: the "
+                    "continuation stops beyond this peak (default 20 mm)")
     st.add_argument("--speed", help="speed of --quantity damping, m/s or with units (default the model's)")
     st.add_argument("--range", dest="speed_range", default=DEFAULT_RANGE, metavar="VMIN:VMAX",
                     help=f"speed range of the critical-speed search (default {DEFAULT_RANGE})")
@@ -745,6 +753,15 @@ def _cmd_study(args) -> int:
         evaluator = LeastDamping(speed)
     elif args.speed is not None:
         raise RequestError("--speed is for --quantity damping; the critical speed is searched in --range")
+    nonlinear = (args.method, args.coordinate, args.max_amplitude)
+    if args.quantity == "nonlinear-critical-speed":
+        from .study import NonlinearCriticalSpeeds
+        from .units import to_si
+
+        evaluator = NonlinearCriticalSpeeds(lo, hi, method=args.method or "continuation", coordinate=args.coordinate,
+                                            max_amplitude=to_si(args.max_amplitude or "20 mm", "length"))
+    elif any(x is not None for x in nonlinear):
+        raise RequestError("--method, --coordinate and --max-amplitude are for --quantity nonlinear-critical-speed")
     bar = ProgressBar("study")
     common = dict(variant=args.variant, overrides=overrides, tol=args.tol, verify=args.verify, output=args.output,
                   resume=args.resume, overwrite=args.overwrite, evaluator=evaluator,

@@ -516,10 +516,11 @@ def limit_table(lim) -> str:
 def study_table(st, output=None) -> str:
     """Summary of a study: counts by status, quantiles, indices; the points when few."""
     s = st.summary()
-    critical = st.quantity == "critical_speed"
+    critical = st.quantity in ("critical_speed", "nonlinear_critical_speed")
+    nonlinear = st.quantity == "nonlinear_critical_speed"
     if critical:
         lo, hi = st.speed_range
-        what = f"critical speed searched in {lo * 3.6:.4g}-{hi * 3.6:.4g} km/h"
+        what = f"{'nonlinear ' if nonlinear else ''}critical speed searched in {lo * 3.6:.4g}-{hi * 3.6:.4g} km/h"
     else:
         what = "least damping ratio of the oscillatory modes"
     lines = [f"{st.model_name}: {s['points']} points over {', '.join(st.names)}; {what}; {st.evaluated} computed"
@@ -530,7 +531,7 @@ def study_table(st, output=None) -> str:
     c = s[st.quantity]
     factor, unit = (3.6, "km/h") if critical else (100.0, "%")
     if c["min"] is not None:
-        lines.append(f"{'critical speed' if critical else 'least damping ratio'} ({unit}): " + ", ".join(
+        lines.append(f"{st.quantity.replace('_', ' ') if critical else 'least damping ratio'} ({unit}): " + ", ".join(
             f"{k} {v * factor:.2f}" for k, v in c.items() if v is not None))
     if st.indices:
         lines.append("")
@@ -541,12 +542,18 @@ def study_table(st, output=None) -> str:
         rows = []
         for r in st.records:
             v = r[st.quantity]
+            extra = []
+            if nonlinear:
+                extra = ["" if r[c] is None else f"{r[c] * 3.6:.3f}" for c in ("linear_critical_speed", "fold_speed")]
+                extra.append(r["hopf_kind"])
             rows.append([f"{r[n]:.6g}" for n in st.names] +
-                        ["" if v is None else f"{v * factor:.3f}",
-                         "" if r["frequency_hz"] is None else f"{r['frequency_hz']:.3f}", r["status"], r["label"]])
-        head = "V_c (km/h)" if critical else "damping (%)"
-        lines.append(_table(st.names + [head, "Hz", "status", "mode"], rows,
-                            [">"] * len(st.names) + [">", ">", "<", "<"]))
+                        ["" if v is None else f"{v * factor:.3f}"] + extra +
+                        ["" if r["frequency_hz"] is None else f"{r['frequency_hz']:.3f}", r["status"], r["label"]])
+        head = ["v1 (km/h)", "v2 linear (km/h)", "fold (km/h)", "Hopf"] if nonlinear else \
+            ["V_c (km/h)" if critical else "damping (%)"]
+        lines.append(_table(st.names + head + ["Hz", "status", "mode"], rows,
+                            [">"] * len(st.names) + [">"] * (len(head) - nonlinear) + ["<"] * nonlinear
+                            + [">", "<", "<"]))
     return "\n".join(lines)
 
 

@@ -12,7 +12,12 @@ functions.  Either way a point's record is exactly the one-model API's at that p
 * :class:`CriticalSpeeds` -- the critical speed in a speed range (``critical_speed``,
   ``frequency_hz``, ``label``, ``status``);
 * :class:`LeastDamping` -- the least damping ratio of the oscillatory physical modes at one
-  speed (``damping_ratio``, ``frequency_hz``, ``label``, ``status``).
+  speed (``damping_ratio``, ``frequency_hz``, ``label``, ``status``);
+* :class:`NonlinearCriticalSpeeds` -- the nonlinear critical speed v1 by a method of
+  :func:`railstab.analysis.bifurcation.bifurcation` (``nonlinear_critical_speed``,
+  ``linear_critical_speed``, ``fold_speed``, ``fold_amplitude``, ``frequency_hz``, ``hopf_kind``,
+  ``label``, ``status``): seconds to minutes a point, the rebuilt model at every point (no fast
+  path), which is where a study's worker processes or Dask cluster pay.
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ from ..model import Model
 from ..units import parse_speed
 from .parametric import NotParametric, ParametricSystem
 
-__all__ = ["Evaluator", "CriticalSpeeds", "LeastDamping", "deflated_points", "parametric_system", "path_note"]
+__all__ = ["Evaluator", "CriticalSpeeds", "LeastDamping", "NonlinearCriticalSpeeds", "deflated_points", "parametric_system", "path_note"]
 
 _SYSTEMS: dict = {}
 
@@ -335,3 +340,85 @@ class LeastDamping(Evaluator):
     def one(self, model) -> dict:
         form = formulate(assemble(model), "nullspace", deflated=True)
         return self._records(model, form.family, coordinate_scales(model))[0]
+
+
+@dataclass
+class NonlinearCriticalSpeeds(Evaluator):
+    """The nonlinear critical speed v1 in [vmin, vmax] at every point
+    (:func:`railstab.analysis.bifurcation.bifurcation` with one method).
+
+    Parameters
+    ----------
+    vmin, vmax : float
+        m/s.
+    method : {"continuation", "brute-force", "ramp", "quasi-linear"}
+    coordinate : str, optional
+        The amplitude's coordinate (default: the first wheelset's y).
+    max_amplitude : float
+        The continuation stops beyond this peak, m.
+    brute_step, disturbance, ramp_rate : float
+        Brute force's speed step (m/s), the initial displacement of brute force and ramps (m), the
+        ramp's deceleration (m/s^2).
+
+    Notes
+    -----
+    ``status``: ``ok`` (v1 found), ``stable-in-range`` and ``unstable-at-low-end`` (the linear
+    analysis', no Hopf point to start from), ``no orbit`` (a Hopf point but no estimate: the
+    method's note follows), or the error.  ``fold_speed`` and ``fold_amplitude`` are the lowest
+    fold of the continued branch (m/s, m; empty for the other methods or a branch without one).
+    """
+
+    vmin: float = 1.0
+    vmax: float = 100.0
+    method: str = "continuation"
+    coordinate: str | None = None
+    max_amplitude: float = 0.02
+    brute_step: float = 1.0
+    disturbance: float = 0.006
+    ramp_rate: float = 0.5
+
+    columns = ("nonlinear_critical_speed", "linear_critical_speed", "fold_speed", "fold_amplitude", "frequency_hz",
+               "hopf_kind", "label", "status")
+    floats = ("nonlinear_critical_speed", "linear_critical_speed", "fold_speed", "fold_amplitude", "frequency_hz")
+
+    def check(self) -> None:
+        from ..analysis.bifurcation.diagram import METHODS
+        from ..errors import RequestError
+
+        if self.method not in METHODS:
+            raise RequestError(f"--method: expected one of {', '.join(METHODS)}, got {self.method!r}")
+        self.vmin, self.vmax = check_range(self.vmin, self.vmax, 1e-6)
+        if not 1e-4 <= self.max_amplitude <= 0.1:
+            raise RequestError(f"--max-amplitude {self.max_amplitude:g} m: expected 0.1 mm to 100 mm")
+        for name, value in (("brute_step", self.brute_step), ("disturbance", self.disturbance),
+                            ("ramp_rate", self.ramp_rate)):
+            if not (math.isfinite(value) and value > 0):
+                raise RequestError(f"{name}: expected a positive value, got {value!r}")
+
+    def fingerprint(self) -> list:
+        return ["nonlinear_critical_speed", self.vmin, self.vmax, self.method, self.coordinate, self.max_amplitude,
+                self.brute_step, self.disturbance, self.ramp_rate]
+
+    def one(self, model) -> dict:
+        from ..analysis.bifurcation import bifurcation
+
+        res = bifurcation(model, self.vmin, self.vmax, method=self.method, coordinate=self.coordinate,
+                          max_amplitude=self.max_amplitude, brute_step=self.brute_step,
+                          disturbance=self.disturbance, ramp_rate=self.ramp_rate)
+        rec = self.empty()
+        rec.update(linear_critical_speed=res.linear_critical_speed, label=res.critical_mode,
+                   frequency_hz=res.critical_frequency_hz)
+        if res.hopf is not None:
+            rec.update(frequency_hz=res.hopf.omega / (2 * math.pi), hopf_kind=res.hopf.kind or "")
+        if res.folds:
+            low = min(res.folds, key=lambda f: f.parameter)
+            rec.update(fold_speed=low.parameter, fold_amplitude=low.amplitude)
+        v1 = res.estimates.get(self.method)
+        if v1 is not None:
+            rec.update(nonlinear_critical_speed=v1, status="ok")
+        elif res.linear_status in ("stable-in-range", "unstable-at-low-end"):
+            rec["status"] = res.linear_status
+        else:
+            why = next((n for n in res.notes if n.startswith(self.method)), "")
+            rec["status"] = "no orbit" + (f" ({why})" if why else "")
+        return rec

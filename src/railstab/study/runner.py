@@ -394,7 +394,8 @@ def run_study(source, names: list[str], points: np.ndarray, vmin: float | None =
     ev.check_model(base)
     specs = list(axes or []) + list(distributions or [])
     _check_names(base, names, [getattr(sp, "unit_text", None) for sp in specs] if len(specs) == len(names) else ())
-    path = path_note(base, names, fast)
+    path = path_note(base, names, fast) if type(ev).fast is not Evaluator.fast else \
+        f"model rebuilt at every point ({type(ev).__name__} has no batched path)"
     head = header(names, ev.columns)
     # the model file's content, and that of the profile files its wheelsets read
     files = [digest for w in base.wheelsets for _, digest in w.profile_digests]
@@ -427,7 +428,7 @@ def _run(out, source, names, points, ev, variant, overrides, fast, workers, sche
                               results, out, progress, len(out.done))
     quantity = ev.columns[0]
     study = Study(names=list(names), points=points, columns=results,
-                  speed_range=(ev.vmin, ev.vmax) if isinstance(ev, CriticalSpeeds) else None, axes=axes,
+                  speed_range=(ev.vmin, ev.vmax) if hasattr(ev, "vmax") else None, axes=axes,
                   distributions=distributions, model_name=base.name, operating_speed=base.speed,
                   evaluated=len(todo), path=_path_count(path, fast_points, len(todo)), quantity=quantity,
                   order=tuple(ev.columns))

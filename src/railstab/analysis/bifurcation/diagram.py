@@ -43,6 +43,12 @@ class BifurcationResult:
         The coordinate whose peak is the amplitude (m).
     linear_critical_speed : float or None
         m/s.
+    linear_status : str
+        The linear search's status (``ok``, ``stable-in-range``, ``unstable-at-low-end``).
+    critical_mode : str
+        The label of the linear critical mode.
+    critical_frequency_hz : float or None
+        Its frequency at the linear critical speed, Hz.
     hopf : HopfPoint or None
     nonlinear_critical_speed : float or None
         The lowest speed of a periodic orbit (hunting) found in the range, m/s.
@@ -63,6 +69,9 @@ class BifurcationResult:
     coordinate: str
     speed_range: tuple
     linear_critical_speed: float | None = None
+    linear_status: str = ""
+    critical_mode: str = ""
+    critical_frequency_hz: float | None = None
     hopf: object = None
     nonlinear_critical_speed: float | None = None
     method: str = "continuation"
@@ -311,6 +320,9 @@ def bifurcation(model, vmin, vmax, method: str = "continuation", coordinate: str
     result = BifurcationResult(model, name, (float(vmin), float(vmax)), method=method)
     crit = critical_speed(model, vmin, vmax)
     result.linear_critical_speed = crit.critical.speed if crit.critical is not None else None
+    result.linear_status = crit.status
+    result.critical_mode = crit.critical.label if crit.critical is not None else ""
+    result.critical_frequency_hz = crit.critical.frequency_hz if crit.critical is not None else None
     if "continuation" in methods:
         from .fields import VehicleField
         from .hopf import first_lyapunov_coefficient, hopf_point
@@ -320,7 +332,16 @@ def bifurcation(model, vmin, vmax, method: str = "continuation", coordinate: str
                                 "stability otherwise): nothing to continue from")
             result.estimates["continuation"] = None
         else:
-            field_ = VehicleField(model, workers=workers)
+            field_ = VehicleField(model, workers=workers, independent=[name])
+            if not field_.nonlinearities():
+                raise RequestError(f"{model.source or model.name}: --method continuation: the model's forces are "
+                                   "linear (no creep saturation, flange, contact geometry or nonlinear suspension "
+                                   "element): its periodic orbits exist at the Hopf speed only, a branch without "
+                                   "amplitude law; a variant with them has one (railstab check MODEL lists the variants)")
+            if field_.held:
+                result.notes.append("continuation: the rolling speed is held (the drift of the whole vehicle "
+                                    "rolling faster, which no force opposes in the linear model, is taken out of "
+                                    "each period's start, as a drive holding the speed would)")
             k = field_.names.index(name)
             phase = field_.names.index(name + "'")
             hopf = hopf_point(field_, result.linear_critical_speed, np.ones(field_.size))
@@ -362,7 +383,10 @@ def bifurcation(model, vmin, vmax, method: str = "continuation", coordinate: str
         result.branches.append({"method": "quasi-linear", "speed": [v for v, _ in keep],
                                 "amplitude": [a for _, a in keep], "period": [None] * len(keep),
                                 "stable": [None] * len(keep), "max_floquet": [None] * len(keep)})
-        result.estimates["quasi-linear"] = min((v for v, _ in keep), default=None)
+        # the branch begins at the Hopf point (amplitude 0): the lowest speed of the two
+        hopf_speed = [result.linear_critical_speed] if crit.critical is not None and \
+            crit.critical.kind == "hopf" else []
+        result.estimates["quasi-linear"] = min([v for v, _ in keep] + hopf_speed, default=None)
         result.notes.extend(ql["notes"])
         result.notes.append("quasi-linear: the linear critical speed with the nonlinearities replaced by their "
                             "equivalents over a cycle of each amplitude (an estimate of the branch, no time "
