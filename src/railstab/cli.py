@@ -18,6 +18,8 @@ from .errors import ModelError, RailstabError, RailstabWarning, RequestError
 DEFAULT_MODEL = "paper-18-100"
 DEFAULT_RANGE = "1 m/s:100 m/s"
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE = 0, 1, 2
+#: --fail-on-unstable: the verdict is unstable (or the critical speed below --fail-below).
+EXIT_UNSTABLE = 3
 
 
 class _Parser(argparse.ArgumentParser):
@@ -231,6 +233,8 @@ def _add_modes(sub) -> None:
                    help="print mode shapes (Table 3) of modes J (default: the least stable one)")
     m.add_argument("--all", action="store_true", help="list zero and spurious eigenvalues one by one")
     m.add_argument("--plot", metavar="FILE", help="plot the eigenvalues in the complex plane (png, svg, pdf)")
+    m.add_argument("--fail-on-unstable", action="store_true", help="exit status 3 when the verdict is unstable "
+                   "(a gate for scripts; the default exit status is 0 whatever the verdict)")
 
 
 def _add_critical_speed(sub) -> None:
@@ -250,6 +254,12 @@ def _add_critical_speed(sub) -> None:
                          "instability too narrow for the scan (default auto: about as many as cost the "
                          "search's own eigen-analyses, 8 to 200; 0 to skip)")
     cs.add_argument("--plot", metavar="FILE", help="plot Re p against speed with the crossings (png, svg, pdf)")
+    cs.add_argument("--min-damping", metavar="RATIO", help="also a damping criterion (5%% or 0.05): the speed "
+                    "below which every physical mode keeps that damping")
+    cs.add_argument("--fail-on-unstable", action="store_true", help="exit status 3 when the motion loses "
+                    "stability in the range (a gate for scripts; the default exit status is 0)")
+    cs.add_argument("--fail-below", metavar="SPEED", help="with --fail-on-unstable: exit status 3 only when the "
+                    "critical speed is below SPEED (m/s or with units: the vehicle's maximum speed)")
 
 
 def _add_sweep(sub) -> None:
@@ -263,6 +273,8 @@ def _add_sweep(sub) -> None:
     sw.add_argument("--method", choices=("nullspace", "projector"), default="nullspace")
     sw.add_argument("--plot", metavar="FILE", help="root locus, damping and frequency against speed "
                     "(png, svg, pdf)")
+    sw.add_argument("--min-damping", metavar="RATIO", help="a damping criterion (5%% or 0.05): the speed below "
+                    "which every physical mode keeps it, drawn as a line on the damping plot")
 
 
 def _add_compare(sub) -> None:
@@ -314,6 +326,8 @@ def _add_study(sub) -> None:
                     help="what each point computes: the critical speed in --range (default), the least "
                          "damping ratio of the oscillatory modes at --speed, or the nonlinear critical speed in "
                          "--range by --method (railstab bifurcation; seconds to minutes a point)")
+    st.add_argument("--min-damping", metavar="RATIO", help="each point computes the speed below which every "
+                    "physical mode keeps this damping ratio (5%% or 0.05), in --range")
     st.add_argument("--method", choices=("continuation", "brute-force", "ramp", "quasi-linear"),
                     help="--quantity nonlinear-critical-speed: the bifurcation method (default continuation)")
     st.add_argument("--coordinate", help="--quantity nonlinear-critical-speed: the amplitude's coordinate "
@@ -542,6 +556,63 @@ def _cmd_bifurcation(args) -> int:
     return EXIT_OK
 
 
+def _add_report(sub) -> None:
+    rp = sub.add_parser("report", help="an engineer's report in one self-contained HTML file",
+                        description="One HTML file (no network needed to view it): the model, the eigenvalues "
+                                    "and mode shapes at the operating speed (with an animated top view of each "
+                                    "mode), the critical speeds, the root locus and damping against speed, and "
+                                    "on request a damping criterion, the stiff limit and the nonlinear critical "
+                                    "speed.")
+    _common(rp, formats=("html", "json"))
+    rp.add_argument("--speed", help="the eigenvalue table's speed, m/s or with units (default the model's)")
+    rp.add_argument("--range", dest="speed_range", default=DEFAULT_RANGE, metavar="VMIN:VMAX",
+                    help=f"the speed range of the critical speed and the plots (default {DEFAULT_RANGE})")
+    rp.add_argument("--min-damping", metavar="RATIO", help="a damping criterion (5%% or 0.05): the speed below "
+                    "which every mode keeps it, drawn on the damping plot")
+    rp.add_argument("--limit", action="store_true", help="add the stiff-limit table (railstab limit)")
+    rp.add_argument("--nonlinear", choices=("continuation", "brute-force", "ramp", "quasi-linear"),
+                    help="add the nonlinear critical speed by this method (railstab bifurcation; can take minutes)")
+    rp.add_argument("--output", "-o", default="report.html", metavar="FILE",
+                    help="the HTML file (default report.html; --format json prints the numbers instead)")
+
+
+def _cmd_report(args) -> int:
+    from .report.html import build_report
+    from .report.progress import ProgressBar
+    from .report.tables import to_json
+
+    model = _load(args)
+    lo, hi = _range(args.speed_range)
+    steps = 3 + (args.min_damping is not None) + bool(args.limit) + (args.nonlinear is not None)
+    bar = ProgressBar("report")
+    done = [0]
+
+    def tick(step):
+        done[0] += 1
+        bar(done[0], steps)
+
+    if args.format != "json" and not args.output.lower().endswith((".html", ".htm")):
+        raise RequestError(f"--output: expected an .html file, got {args.output!r}")
+    if args.min_damping is not None:
+        from .analysis.critical.damping import parse_damping
+
+        parse_damping(args.min_damping)
+    try:
+        rep = build_report(model, _speed(args.speed), lo, hi, min_damping=args.min_damping, limit=args.limit,
+                           nonlinear=args.nonlinear, progress=tick)
+    finally:
+        bar.close()
+    if args.format == "json":
+        print(to_json(rep.to_dict()))
+        return EXIT_OK
+    try:
+        rep.save(args.output)
+    except OSError as exc:
+        raise RequestError(f"--output: cannot write {args.output!r}: {exc}") from None
+    print(f"wrote {args.output}: {rep.critical.summary()}")
+    return EXIT_OK
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="railstab", description="Stability of railway vehicles by Lagrange equations of the "
                 "first kind: eigenvalues, mode shapes, verdict.",
@@ -552,6 +623,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_critical_speed(sub)
     _add_simulate(sub)
     _add_bifurcation(sub)
+    _add_report(sub)
     _add_sweep(sub)
     _add_compare(sub)
     _add_limit(sub)
@@ -627,9 +699,20 @@ def _cmd_critical(args) -> int:
     from .analysis.critical.solver import check_verify
 
     check_verify(args.verify, "--verify")
+    fail_below = _speed(args.fail_below) if args.fail_below is not None else None
+    if fail_below is not None and not args.fail_on_unstable:
+        raise RequestError("--fail-below is for --fail-on-unstable (give both)")
+    threshold = _damping_arg(args.min_damping)
     res = critical_speed(model, lo, hi, tol=args.tol, method=args.method, all_crossings=args.all,
                          verify=args.verify)
-    print(to_json(res.to_dict()) if args.format == "json" else critical_table(res))
+    damping = _damping_limit(model, lo, hi, threshold)
+    if args.format == "json":
+        doc = res.to_dict()
+        if damping is not None:
+            doc["damping_criterion"] = damping.to_dict()
+        print(to_json(doc))
+    else:
+        print(critical_table(res) + ("" if damping is None else "\n" + damping.summary()))
     if args.plot:
         import numpy as np
 
@@ -638,7 +721,28 @@ def _cmd_critical(args) -> int:
         _agg()
         ax = res.plot(sweep(model, np.linspace(lo, hi, 200), method=args.method))
         _save(ax.figure, args.plot)
+    if args.fail_on_unstable:
+        lost = res.status == "unstable-at-low-end" or res.critical is not None
+        if lost and (fail_below is None or res.status == "unstable-at-low-end" or res.critical.speed < fail_below):
+            return EXIT_UNSTABLE
     return EXIT_OK
+
+
+def _damping_arg(text):
+    """--min-damping as a ratio (None when not given)."""
+    if text is None:
+        return None
+    from .analysis.critical.damping import parse_damping
+
+    return parse_damping(text)
+
+
+def _damping_limit(model, lo, hi, threshold):
+    if threshold is None:
+        return None
+    from .analysis.critical.damping import damping_limit
+
+    return damping_limit(model, lo, hi, threshold)
 
 
 def _cmd_sweep(args) -> int:
@@ -652,21 +756,28 @@ def _cmd_sweep(args) -> int:
     lo, hi = _range(args.speed_range)
     if not 2 <= args.steps <= 10_000_000:     # below that bound, the sweep's memory estimate decides
         raise RequestError(f"--steps: expected 2 to 10000000 speeds, got {args.steps}")
+    threshold = _damping_arg(args.min_damping)
     model = _load(args)
     bar = ProgressBar("sweep")
     try:
         res = sweep(model, np.linspace(lo, hi, args.steps), method=args.method, progress=bar)
     finally:
         bar.close()
+    damping = _damping_limit(model, lo, hi, threshold)
     if args.format == "json":
-        print(to_json(res.to_dict()))
+        doc = res.to_dict()
+        if damping is not None:
+            doc["damping_criterion"] = damping.to_dict()
+        print(to_json(doc))
     elif args.format == "csv":
         sys.stdout.write(res.to_csv())
+        if damping is not None:
+            print(f"railstab: {damping.summary()}", file=sys.stderr)
     else:
-        print(sweep_table(res))
+        print(sweep_table(res) + ("" if damping is None else "\n" + damping.summary()))
     if args.plot:
         _agg()
-        _save(res.plot(), args.plot)
+        _save(res.plot(min_damping=damping), args.plot)
     return EXIT_OK
 
 
@@ -753,6 +864,13 @@ def _cmd_study(args) -> int:
         evaluator = LeastDamping(speed)
     elif args.speed is not None:
         raise RequestError("--speed is for --quantity damping; the critical speed is searched in --range")
+    if args.min_damping is not None:
+        if args.quantity != "critical-speed":
+            raise RequestError(f"--min-damping is its own quantity (the damping criterion's speed): not with "
+                               f"--quantity {args.quantity}")
+        from .study import DampingCriterion
+
+        evaluator = DampingCriterion(lo, hi, _damping_arg(args.min_damping))
     nonlinear = (args.method, args.coordinate, args.max_amplitude)
     if args.quantity == "nonlinear-critical-speed":
         from .study import NonlinearCriticalSpeeds
@@ -839,6 +957,8 @@ def _cmd_modes(args) -> int:
             print(shapes_table(result, shapes))
     if args.plot:
         _plot(result, args.plot)
+    if args.fail_on_unstable and result.verdict == "unstable":
+        return EXIT_UNSTABLE
     return EXIT_OK
 
 
@@ -1311,7 +1431,8 @@ def main(argv: list[str] | None = None) -> int:
                       "critical-speed": _cmd_critical, "sweep": _cmd_sweep, "compare": _cmd_compare,
                       "limit": _cmd_limit, "study": _cmd_study, "sensitivity": _cmd_sensitivity,
                       "conicity": _cmd_conicity, "contact": _cmd_contact,
-                      "simulate": _cmd_simulate, "bifurcation": _cmd_bifurcation}[args.command](args)
+                      "simulate": _cmd_simulate, "bifurcation": _cmd_bifurcation,
+                      "report": _cmd_report}[args.command](args)
         sys.stdout.flush()           # a full disk or a closed pipe shows here, not at the interpreter's exit
         return status
     except RailstabError as exc:

@@ -227,7 +227,7 @@ class Sweep:
         ax.set_title(m.name + (f" [{m.variant}]" if m.variant else ""), fontsize=10)
         return ax
 
-    def plot(self, fig=None, modes=None):
+    def plot(self, fig=None, modes=None, min_damping=None):
         """The root locus (Im against Re, coloured by speed, each mode labelled, critical points marked),
         damping ratio against speed and frequency against speed.
 
@@ -236,6 +236,9 @@ class Sweep:
         modes : list of int, optional
             Mode numbers to draw (default: the modes whose damping ratio drops below
             0.5 somewhere, at most 10, least damped first; else the 6 least damped).
+        min_damping : DampingLimit, optional
+            A damping criterion (:func:`railstab.analysis.critical.damping.damping_limit`): its
+            threshold drawn on the damping plot, and the speed where a mode falls below it.
 
         Returns
         -------
@@ -277,6 +280,11 @@ class Sweep:
         if sc is not None:
             fig.colorbar(sc, ax=ax_rl, label="speed (km/h)")
         ax_z.axhline(0.0, color="k", lw=0.8)
+        if min_damping is not None:
+            ax_z.axhline(min_damping.threshold, color="tab:orange", lw=1.2, ls=":",
+                         label=f"criterion {100 * min_damping.threshold:g} %")
+            if min_damping.speed is not None:
+                ax_z.axvline(min_damping.speed * 3.6, color="tab:orange", lw=1.0, ls=":")
         ax_z.set_ylabel("damping ratio")
         ax_z.legend(fontsize=7, loc="best")
         ax_f.set_xlabel("speed (km/h)")

@@ -516,7 +516,7 @@ def limit_table(lim) -> str:
 def study_table(st, output=None) -> str:
     """Summary of a study: counts by status, quantiles, indices; the points when few."""
     s = st.summary()
-    critical = st.quantity in ("critical_speed", "nonlinear_critical_speed")
+    critical = st.quantity in ("critical_speed", "nonlinear_critical_speed", "damping_limit_speed")
     nonlinear = st.quantity == "nonlinear_critical_speed"
     if critical:
         lo, hi = st.speed_range
@@ -550,7 +550,7 @@ def study_table(st, output=None) -> str:
                         ["" if v is None else f"{v * factor:.3f}"] + extra +
                         ["" if r["frequency_hz"] is None else f"{r['frequency_hz']:.3f}", r["status"], r["label"]])
         head = ["v1 (km/h)", "v2 linear (km/h)", "fold (km/h)", "Hopf"] if nonlinear else \
-            ["V_c (km/h)" if critical else "damping (%)"]
+            ["V_c (km/h)" if st.quantity == "critical_speed" else "V_ζ (km/h)" if critical else "damping (%)"]
         lines.append(_table(st.names + head + ["Hz", "status", "mode"], rows,
                             [">"] * len(st.names) + [">"] * (len(head) - nonlinear) + ["<"] * nonlinear
                             + [">", "<", "<"]))

@@ -10,13 +10,13 @@ evaluators) -> :mod:`~railstab.study.execute` (in process, a process pool, Dask)
 """
 
 from .design import Axis, Distribution, grid_points, parse_sample, parse_vary, saltelli_points, sample_points
-from .evaluate import CriticalSpeeds, Evaluator, LeastDamping, NonlinearCriticalSpeeds
+from .evaluate import CriticalSpeeds, DampingCriterion, Evaluator, LeastDamping, NonlinearCriticalSpeeds
 from .result import Study
 from .runner import run_study
 from .sobol import sobol_analysis, sobol_from_outputs
 from .store import StudyColumns
 
-__all__ = ["Axis", "CriticalSpeeds", "Distribution", "Evaluator", "LeastDamping", "NonlinearCriticalSpeeds", "Study", "StudyColumns",
+__all__ = ["Axis", "CriticalSpeeds", "DampingCriterion", "Distribution", "Evaluator", "LeastDamping", "NonlinearCriticalSpeeds", "Study", "StudyColumns",
            "evaluate_points", "grid_points", "parse_sample", "parse_vary", "run_study", "saltelli_points",
            "sample_points", "sobol_analysis", "sobol_from_outputs"]
 

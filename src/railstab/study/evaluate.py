@@ -13,6 +13,9 @@ functions.  Either way a point's record is exactly the one-model API's at that p
   ``frequency_hz``, ``label``, ``status``);
 * :class:`LeastDamping` -- the least damping ratio of the oscillatory physical modes at one
   speed (``damping_ratio``, ``frequency_hz``, ``label``, ``status``);
+* :class:`DampingCriterion` -- the speed below which every physical mode keeps a damping ratio
+  (:func:`railstab.analysis.critical.damping.damping_limit`: ``damping_limit_speed``,
+  ``least_damping``, ``frequency_hz``, ``label``, ``status``);
 * :class:`NonlinearCriticalSpeeds` -- the nonlinear critical speed v1 by a method of
   :func:`railstab.analysis.bifurcation.bifurcation` (``nonlinear_critical_speed``,
   ``linear_critical_speed``, ``fold_speed``, ``fold_amplitude``, ``frequency_hz``, ``hopf_kind``,
@@ -42,7 +45,7 @@ from ..model import Model
 from ..units import parse_speed
 from .parametric import NotParametric, ParametricSystem
 
-__all__ = ["Evaluator", "CriticalSpeeds", "LeastDamping", "NonlinearCriticalSpeeds", "deflated_points", "parametric_system", "path_note"]
+__all__ = ["Evaluator", "CriticalSpeeds", "LeastDamping", "DampingCriterion", "NonlinearCriticalSpeeds", "deflated_points", "parametric_system", "path_note"]
 
 _SYSTEMS: dict = {}
 
@@ -421,4 +424,52 @@ class NonlinearCriticalSpeeds(Evaluator):
         else:
             why = next((n for n in res.notes if n.startswith(self.method)), "")
             rec["status"] = "no orbit" + (f" ({why})" if why else "")
+        return rec
+
+
+@dataclass
+class DampingCriterion(Evaluator):
+    """The speed in [vmin, vmax] below which every physical mode keeps the damping ratio
+    ``threshold`` (:func:`railstab.analysis.critical.damping.damping_limit`), at every point (the
+    model rebuilt there).
+
+    Parameters
+    ----------
+    vmin, vmax : float
+        m/s.
+    threshold : float or str
+        zeta_min (0.05 or "5%").
+
+    Notes
+    -----
+    ``status`` is the criterion's (``ok``, ``above-in-range``, ``below-at-low-end``: some mode is
+    already below the threshold at the low end; ``damping_limit_speed`` is then where one of the
+    others falls below it, ``label`` that mode).
+    """
+
+    vmin: float = 1.0
+    vmax: float = 100.0
+    threshold: float | str = 0.05
+
+    columns = ("damping_limit_speed", "least_damping", "frequency_hz", "label", "status")
+    floats = ("damping_limit_speed", "least_damping", "frequency_hz")
+
+    def check(self) -> None:
+        from ..analysis.critical.damping import parse_damping
+
+        self.threshold = parse_damping(self.threshold)
+        self.vmin, self.vmax = check_range(self.vmin, self.vmax, 1e-6)
+
+    def fingerprint(self) -> list:
+        return ["damping_criterion", self.vmin, self.vmax, self.threshold]
+
+    def one(self, model) -> dict:
+        from ..analysis.critical.damping import damping_limit
+
+        res = damping_limit(model, self.vmin, self.vmax, self.threshold)
+        rec = self.empty()
+        rec.update(damping_limit_speed=res.speed, status=res.status, label=res.label,
+                   least_damping=res.least_damping if math.isfinite(res.least_damping) else None)
+        if res.speed is not None:
+            rec["frequency_hz"] = res.frequency_hz
         return rec

@@ -12,7 +12,8 @@ __all__ = ["Study", "QUANTITIES"]
 
 #: The main quantity of each kind of study: (column, axis label, factor to the plotted unit).
 QUANTITIES = {"critical_speed": ("critical speed (km/h)", 3.6), "damping_ratio": ("least damping ratio (%)", 100.0),
-              "nonlinear_critical_speed": ("nonlinear critical speed (km/h)", 3.6)}
+              "nonlinear_critical_speed": ("nonlinear critical speed (km/h)", 3.6),
+              "damping_limit_speed": ("speed of the damping criterion (km/h)", 3.6)}
 
 
 def _none(x: float):
