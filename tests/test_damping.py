@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from railstab import load_model, modes
-from railstab.analysis.critical.damping import damping_limit, parse_damping
+from railstab.analysis.damping import damping_limit, parse_damping
 from railstab.errors import RequestError
 
 

@@ -75,9 +75,10 @@ def test_the_reports_tables_hold_the_numbers_of_the_json_output(cli, tmp_path):
         assert float(row[5][1]) == pytest.approx(100 * z, abs=0.006)          # damping in %
         assert float(row[4][1]) == pytest.approx(z, abs=6e-5)                  # and as a ratio
         p = complex(*mode["eigenvalue"])
-        assert float(row[3][1]) == pytest.approx(abs(p) / (2 * math.pi), rel=1e-3)   # the undamped frequency
+        if p.imag:
+            assert float(row[3][1]) == pytest.approx(abs(p) / (2 * math.pi), rel=1e-3)   # the undamped frequency
         if mode["eigenvalue"][1] == 0:
-            assert row[2][1] == "—" and "real root" in row[6][1]
+            assert row[2][1] == "—" and row[3][1] == "—" and row[6][1] == "real"
     code, text, _ = cli("critical-speed", "paper-18-100", "--all", "--format", "json")
     crossings = json.loads(text)["crossings"]
     table = parsed.tables["crossing-table"][1:]

@@ -552,7 +552,7 @@ def _cmd_bifurcation(args) -> int:
     print(to_json(res.to_dict()) if args.format == "json" else bifurcation_table(res))
     if args.plot:
         _agg()
-        _save(res.plot().figure, args.plot)
+        _save(res.plot(), args.plot)
     return EXIT_OK
 
 
@@ -594,7 +594,7 @@ def _cmd_report(args) -> int:
     if args.format != "json" and not args.output.lower().endswith((".html", ".htm")):
         raise RequestError(f"--output: expected an .html file, got {args.output!r}")
     if args.min_damping is not None:
-        from .analysis.critical.damping import parse_damping
+        from .analysis.damping import parse_damping
 
         parse_damping(args.min_damping)
     try:
@@ -719,8 +719,7 @@ def _cmd_critical(args) -> int:
         from .analysis.tracking import sweep
 
         _agg()
-        ax = res.plot(sweep(model, np.linspace(lo, hi, 200), method=args.method))
-        _save(ax.figure, args.plot)
+        _save(res.plot(sweep(model, np.linspace(lo, hi, 200), method=args.method)), args.plot)
     if args.fail_on_unstable:
         lost = res.status == "unstable-at-low-end" or res.critical is not None
         if lost and (fail_below is None or res.status == "unstable-at-low-end" or res.critical.speed < fail_below):
@@ -732,7 +731,7 @@ def _damping_arg(text):
     """--min-damping as a ratio (None when not given)."""
     if text is None:
         return None
-    from .analysis.critical.damping import parse_damping
+    from .analysis.damping import parse_damping
 
     return parse_damping(text)
 
@@ -740,7 +739,7 @@ def _damping_arg(text):
 def _damping_limit(model, lo, hi, threshold):
     if threshold is None:
         return None
-    from .analysis.critical.damping import damping_limit
+    from .analysis.damping import damping_limit
 
     return damping_limit(model, lo, hi, threshold)
 
@@ -919,8 +918,7 @@ def _cmd_sensitivity(args) -> int:
     print(to_json(res.to_dict()) if args.format == "json" else sensitivity_table(res))
     if args.plot:
         _agg()
-        ax = res.plot()
-        _save(ax.figure, args.plot)
+        _save(res.plot(), args.plot)
     return EXIT_OK
 
 
@@ -964,8 +962,7 @@ def _cmd_modes(args) -> int:
 
 def _plot(result, path: str) -> None:
     _agg()
-    ax = result.plot()
-    _save(ax.figure, path)
+    _save(result.plot(), path)
 
 
 def _cmd_check(args) -> int:
@@ -1324,7 +1321,7 @@ def _cmd_simulate(args) -> int:
     print(to_json(summary) if args.format == "json" else simulation_table(res, summary))
     if args.plot:
         _agg()
-        _save(res.plot().figure, args.plot)
+        _save(res.plot(), args.plot)
     return EXIT_OK
 
 

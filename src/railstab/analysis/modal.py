@@ -241,7 +241,8 @@ class ModalAnalysis:
 
         Returns
         -------
-        matplotlib.axes.Axes
+        matplotlib.figure.Figure
+            The figure (of ``ax`` when given): every result's ``.plot()`` returns one.
         """
         import matplotlib.pyplot as plt
 
@@ -268,7 +269,7 @@ class ModalAnalysis:
         omitted = [k for k in ("zero", "spurious") if k not in kinds and self.counts()[k]]
         ax.legend(title=("not shown: " + ", ".join(f"{self.counts()[k]} {k}" for k in omitted)) if omitted
                   else None, fontsize=8, title_fontsize=8)
-        return ax
+        return ax.figure
 
 
 def _order(eigenvalues: np.ndarray, kinds: list[str]) -> list[int]:

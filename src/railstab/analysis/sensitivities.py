@@ -108,7 +108,7 @@ class Sensitivity:
         ax.axvline(0.0, color="k", lw=0.8)
         ax.set_xlabel("elasticity  (θ / V_c) dV_c/dθ")
         ax.set_title(f"{self.model.name}: V_c = {self.critical_speed * 3.6:.1f} km/h", fontsize=10)
-        return ax
+        return ax.figure
 
 
 def _formulation(model: Model):

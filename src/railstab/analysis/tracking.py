@@ -237,7 +237,7 @@ class Sweep:
             Mode numbers to draw (default: the modes whose damping ratio drops below
             0.5 somewhere, at most 10, least damped first; else the 6 least damped).
         min_damping : DampingLimit, optional
-            A damping criterion (:func:`railstab.analysis.critical.damping.damping_limit`): its
+            A damping criterion (:func:`railstab.analysis.damping.damping_limit`): its
             threshold drawn on the damping plot, and the speed where a mode falls below it.
 
         Returns

@@ -31,7 +31,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..linear.stability import is_neutral
 from .layout import vehicle_layout
 
 __all__ = ["Report", "build_report"]
@@ -155,7 +154,7 @@ def build_report(model, speed=None, vmin: float = 1.0, vmax: float = 100.0, min_
         tell("sweep")
         damping = None
         if min_damping is not None:
-            from ..analysis.critical.damping import damping_limit
+            from ..analysis.damping import damping_limit
 
             damping = damping_limit(model, vmin, vmax, min_damping)
             tell("damping criterion")
@@ -294,56 +293,16 @@ def _svg(fig) -> str:
 
 
 def _eigen_rows(modal):
-    """Table 2 rows: a complex pair on one row; real roots as such; the zero and spurious
-    eigenvalues summarised."""
-    rows, i, modes = [], 0, modal.modes
-    while i < len(modes):
-        m = modes[i]
-        if m.kind != "physical":
-            same = [x for x in modes[i:] if x.kind == m.kind]
-            big = max(abs(x.eigenvalue) for x in same)
-            j = f"{same[0].index}..{same[-1].index}" if len(same) > 1 else f"{same[0].index}"
-            rows.append([j, f"0 (|p| < {big:.0e})" if big else "0", "", "", "", "", "", f"{m.kind} ({len(same)})",
-                         m.label])
-            i += len(same)
-            continue
-        nxt = modes[i + 1] if i + 1 < len(modes) else None
-        pair = (m.eigenvalue.imag > 0 and nxt is not None and nxt.kind == "physical"
-                and abs(nxt.eigenvalue - m.eigenvalue.conjugate()) <= 1e-9 * max(abs(m.eigenvalue), 1.0))
-        p = m.eigenvalue
-        re = 0.0 if (p.imag != 0 and is_neutral(p)) else p.real
-        if p.imag != 0:
-            ptext = f"{_g(re)} ± {_g(abs(p.imag))}i" if pair else f"{_g(re)} {'-' if p.imag < 0 else '+'} {_g(abs(p.imag))}i"
-            hz = (f"{m.frequency_hz:.4g}", m.frequency_hz)
-            kind = "oscillatory"
-        else:
-            ptext, hz = _g(p.real), ("—", None)
-            kind = "real root (aperiodic)"
-        z = m.damping_ratio
-        zt = ("0", 0.0) if (p.imag != 0 and is_neutral(p)) else (f"{z:.4f}", z) if math.isfinite(z) else ("", None)
-        zp = ("0", 0.0) if zt[1] == 0.0 else (f"{100 * z:.2f}", 100 * z) if math.isfinite(z) else ("", None)
-        undamped = abs(p) / (2 * math.pi)
-        rows.append([f"{m.index}, {nxt.index}" if pair else f"{m.index}", (ptext, [p.real, p.imag]), hz,
-                     (f"{undamped:.4g}", undamped), zt, zp, kind, m.kind, m.label])
-        i += 2 if pair else 1
-    return rows
+    """Table 2's rows (:func:`railstab.report.tables.table2_rows`), the eigenvalue's exact value kept."""
+    from .tables import table2_rows
 
-
-def _shape_rows(modal, chosen):
-    rows = []
-    for k, coord in enumerate(modal.coordinates):
-        row = [coord]
-        for m in chosen:
-            g = m.shape[k]
-            if abs(g) < 5e-3:
-                row += ["", ""]
-            else:
-                arg = float(np.angle(g))
-                if arg <= -math.pi + 5e-3:
-                    arg = math.pi
-                row += [(f"{abs(g):.2f}", float(abs(g))), (f"{arg + 0.0:.2f}".replace("-0.00", "0.00"), arg)]
-        rows.append(row)
-    return rows
+    out = []
+    for row, mode in table2_rows(modal):
+        row = list(row)
+        if mode is not None:
+            row[1] = (row[1], [mode.eigenvalue.real, mode.eigenvalue.imag])
+        out.append(row)
+    return out
 
 
 def _view_data(report) -> dict:
@@ -390,8 +349,7 @@ def _figures(report) -> dict:
     out = {}
     out["sweep"] = _svg(report.sweep.plot(min_damping=report.damping))
     if report.bifurcation is not None and report.bifurcation.branches:
-        ax = report.bifurcation.plot()
-        out["bifurcation"] = _svg(ax.figure)
+        out["bifurcation"] = _svg(report.bifurcation.plot())
     return out
 
 
@@ -520,8 +478,8 @@ def _page(report) -> str:
                  "undamped natural frequency |p|/2π (Hz); damping ratio ζ = −Re p/|p| and in %. A real root "
                  "is aperiodic (no frequency). Zero and spurious eigenvalues (constant processes and "
                  "constraint violations) do not decide stability.</p>")
-    parts.append(_table(("j", "p (1/s)", "damped (Hz)", "undamped (Hz)", "ζ (ratio)", "ζ (%)", "root", "kind",
-                         "mode"), _eigen_rows(modal), numeric=(1, 2, 3, 4, 5), table_id="eigenvalue-table"))
+    parts.append(_table(("j", "p (1/s)", "damped f_d (Hz)", "undamped f_n (Hz)", "ζ (ratio)", "ζ (%)", "root",
+                         "kind", "mode"), _eigen_rows(modal), numeric=(1, 2, 3, 4, 5), table_id="eigenvalue-table"))
     for n in modal.notes:
         parts.append(f"<p class=\"note\">note: {_e(n)}</p>")
     # ---- shapes
@@ -539,7 +497,9 @@ def _page(report) -> str:
     head = ["coordinate"]
     for m in chosen:
         head += [f"j={m.index} |γ|", "arg γ"]
-    parts.append(_table(head, _shape_rows(modal, chosen), numeric=tuple(range(1, len(head))), table_id="shape-table"))
+    from .tables import table3_rows
+
+    parts.append(_table(head, table3_rows(modal, chosen), numeric=tuple(range(1, len(head))), table_id="shape-table"))
     # ---- against speed
     parts.append(f"<h2 id=\"speed\">Against speed ({lo * 3.6:.4g}–{hi * 3.6:.4g} km/h)</h2>")
     rows = [[(f"{x.speed:.7g}", x.speed), (f"{x.speed * 3.6:.7g}", x.speed * 3.6), x.direction, x.kind,

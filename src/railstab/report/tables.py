@@ -70,8 +70,19 @@ def format_eigenvalue(p: complex, pair: bool = False, digits: int = 4) -> str:
     return f"{_g(p.real, digits)} {'-' if p.imag < 0 else '+'} {_g(abs(p.imag), digits)}i"
 
 
+#: The columns of :func:`table2_rows`.
+TABLE2_COLUMNS = ("j", "p_j (1/s)", "f_d (Hz)", "f_n (Hz)", "ζ", "ζ (%)", "root", "kind", "label")
+
+
+def table2_rows(result: ModalAnalysis, show_all: bool = False) -> list[tuple]:
+    """Rows of Table 2 (:data:`TABLE2_COLUMNS`, texts), each with its first mode (None for a
+    summarised cluster): [(cells, mode)].  Complex pairs on one row; the zero and spurious
+    eigenvalues summarised unless show_all; damped and undamped frequency (— for a real root),
+    damping as a ratio and in %."""
+    return [(row, mode) for row, mode in _rows(result, show_all)]
+
+
 def _rows(result: ModalAnalysis, show_all: bool):
-    """Rows of Table 2: complex pairs on one row; the zero cluster summarised unless show_all."""
     modes = result.modes
     rows = []
     i = 0
@@ -81,22 +92,31 @@ def _rows(result: ModalAnalysis, show_all: bool):
             same = [x for x in modes[i:] if x.kind == m.kind]
             j0, j1 = same[0].index, same[-1].index
             big = max(abs(x.eigenvalue) for x in same)
-            rows.append((f"{j0}..{j1}" if j1 > j0 else f"{j0}", f"0 (|p| < {big:.0e})" if big else "0",
-                         "", "", f"{m.kind} ({len(same)})", m.label))
+            rows.append(((f"{j0}..{j1}" if j1 > j0 else f"{j0}", f"0 (|p| < {big:.0e})" if big else "0",
+                          "", "", "", "", "", f"{m.kind} ({len(same)})", m.label), None))
             i += len(same)
             continue
         nxt = modes[i + 1] if i + 1 < len(modes) else None
-        if (m.kind == "physical" and m.eigenvalue.imag > 0 and nxt is not None and nxt.kind == m.kind
-                and abs(nxt.eigenvalue - m.eigenvalue.conjugate()) <= 1e-9 * max(abs(m.eigenvalue), 1.0)):
-            rows.append((f"{m.index}, {nxt.index}", format_eigenvalue(m.eigenvalue, pair=True),
-                         f"{m.frequency_hz:.4g}", _damping(m), m.kind, m.label))
-            i += 2
-            continue
-        hz = f"{m.frequency_hz:.4g}" if m.eigenvalue.imag else "real"
-        rows.append((f"{m.index}", format_eigenvalue(m.eigenvalue), hz if m.kind == "physical" else "",
-                     _damping(m) if m.kind == "physical" else "", m.kind, m.label))
-        i += 1
+        pair = (m.kind == "physical" and m.eigenvalue.imag > 0 and nxt is not None and nxt.kind == m.kind
+                and abs(nxt.eigenvalue - m.eigenvalue.conjugate()) <= 1e-9 * max(abs(m.eigenvalue), 1.0))
+        phys = m.kind == "physical"
+        if m.eigenvalue.imag:
+            damped, root = f"{m.frequency_hz:.4g}", "oscillatory"
+        else:
+            damped, root = "—", "real"
+        undamped = f"{abs(m.eigenvalue) / (2 * math.pi):.4g}" if phys and m.eigenvalue.imag else "—" if phys else ""
+        rows.append(((f"{m.index}, {nxt.index}" if pair else f"{m.index}",
+                      format_eigenvalue(m.eigenvalue, pair=pair), damped if phys else "", undamped,
+                      _damping(m) if phys else "", _percent(m) if phys else "", root if phys else "", m.kind,
+                      m.label), m))
+        i += 2 if pair else 1
     return rows
+
+
+def _percent(m: Mode) -> str:
+    if not math.isfinite(m.damping_ratio):
+        return ""
+    return "0" if is_neutral(m.eigenvalue) else f"{100 * m.damping_ratio:.2f}"
 
 
 def _hz(m: Mode) -> str:
@@ -143,18 +163,21 @@ def modes_table(result: ModalAnalysis, show_all: bool = False) -> str:
         head.append(f"static equilibrium: weight {loads['weight_n'] / 1e3:.4g} kN" +
                     (f"; wheel-rail normal forces (kN): {wheels}" if wheels else ""))
     head.append("")
-    table = _table(("j", "p_j (1/s)", "Hz", "damping", "kind", "label"), _rows(result, show_all),
-                   align=["<", ">", ">", ">", "<", "<"])
+    table = _table(TABLE2_COLUMNS, [row for row, _ in _rows(result, show_all)],
+                   align=["<", ">", ">", ">", ">", ">", "<", "<", "<"])
     worst = result.least_stable
-    tail = ["", f"verdict: {result.verdict.upper()}"]
+    tail = ["f_d = |Im p|/2π, the damped frequency (— for a real root: aperiodic); f_n = |p|/2π, the undamped "
+            "natural frequency; ζ = -Re p/|p|, the damping ratio, and in %", "",
+            f"verdict: {result.verdict.upper()}"]
     if worst is not None:
         tail.append(f"  least stable (largest Re p): j = {worst.index}, p = {format_eigenvalue(worst.eigenvalue)}"
-                    f" 1/s, {_hz(worst)}, damping {worst.damping_ratio:.4f} ({worst.label})")
+                    f" 1/s, {_hz(worst)}, damping {worst.damping_ratio:.4f} = {100 * worst.damping_ratio:.2f} % "
+                    f"({worst.label})")
     light = result.least_damped
     if light is not None and light is not worst:
         tail.append(f"  least damped (smallest damping ratio): j = {light.index}, "
                     f"p = {format_eigenvalue(light.eigenvalue)} 1/s, {_hz(light)}, damping "
-                    f"{light.damping_ratio:.4f} ({light.label})")
+                    f"{light.damping_ratio:.4f} = {100 * light.damping_ratio:.2f} % ({light.label})")
     for note in result.notes:
         tail.append(f"note: {note}")
     return "\n".join(head) + table + "\n" + "\n".join(tail)
@@ -166,6 +189,17 @@ def shapes_table(result: ModalAnalysis, indices) -> str:
     header = ["coordinate"]
     for m in chosen:
         header += [f"j={m.index} |γ|", "arg γ (rad)"]
+    rows = [[c if isinstance(c, str) else c[0] for c in row] for row in table3_rows(result, chosen)]
+    lines = ["Mode shapes (largest component 1 at argument 0; blank below 0.005; arg in rad;",
+             "x, y in m and yaw, spin in rad, as in the paper's Table 3):"]
+    for m in chosen:
+        lines.append(f"  j={m.index}: p = {format_eigenvalue(m.eigenvalue)} 1/s, {m.kind}, {m.label}")
+    return "\n".join(lines) + "\n\n" + _table(header, rows, align=["<"] + [">"] * (len(header) - 1))
+
+
+def table3_rows(result: ModalAnalysis, chosen) -> list[list]:
+    """Rows of Table 3 for the modes ``chosen``: the coordinate, then per mode (|γ| text, value) and
+    (arg γ text, value in rad), or two "" below 0.005."""
     rows = []
     for k, coord in enumerate(result.coordinates):
         row = [coord]
@@ -177,13 +211,9 @@ def shapes_table(result: ModalAnalysis, indices) -> str:
                 arg = float(np.angle(g))
                 if arg <= -math.pi + 5e-3:
                     arg = math.pi     # -pi and pi are the same phase: print pi
-                row += [f"{abs(g):.2f}", f"{arg + 0.0:.2f}".replace("-0.00", "0.00")]
+                row += [(f"{abs(g):.2f}", float(abs(g))), (f"{arg + 0.0:.2f}".replace("-0.00", "0.00"), arg)]
         rows.append(row)
-    lines = ["Mode shapes (largest component 1 at argument 0; blank below 0.005; arg in rad;",
-             "x, y in m and yaw, spin in rad, as in the paper's Table 3):"]
-    for m in chosen:
-        lines.append(f"  j={m.index}: p = {format_eigenvalue(m.eigenvalue)} 1/s, {m.kind}, {m.label}")
-    return "\n".join(lines) + "\n\n" + _table(header, rows, align=["<"] + [">"] * (len(header) - 1))
+    return rows
 
 
 def modes_csv(result: ModalAnalysis) -> str:
@@ -350,6 +380,12 @@ def critical_table(res) -> str:
             lines.append(f"  p = {format_eigenvalue(p)} 1/s, {abs(p.imag) / (2 * math.pi):.4g} Hz, {label}")
     elif res.critical is None:
         lines.append("stable over the whole range: no critical speed")
+        top = res.margin_at_top
+        if top is not None:
+            lines.append(f"  at {hi:.4g} m/s: largest Re p {top['max_real']:.4g} 1/s (damping "
+                         f"{100 * top['damping_ratio']:.3g} %), {'rising' if top['trend'] > 0 else 'falling'} "
+                         f"with the speed ({top['trend']:.3g} 1/s per m/s: the margin "
+                         f"{'shrinking' if top['trend'] > 0 else 'growing'})")
     else:
         c = res.critical
         lines.append(f"critical speed: {c.speed:.7g} m/s = {c.speed * 3.6:.7g} km/h")
@@ -363,6 +399,8 @@ def critical_table(res) -> str:
                 for x in res.crossings]
         lines.append(_table(("m/s", "km/h", "crossing", "kind", "Hz", "mode"), rows,
                             [">", ">", "<", "<", ">", "<"]))
+    for note in res.notes:
+        lines.append(f"note: {note}")
     lines.append("")
     search = res.evaluations - res.verification
     lines.append(f"{search} eigen-analyses" + (f", and a check of max Re p at {res.verification} speeds below "

@@ -14,7 +14,7 @@ functions.  Either way a point's record is exactly the one-model API's at that p
 * :class:`LeastDamping` -- the least damping ratio of the oscillatory physical modes at one
   speed (``damping_ratio``, ``frequency_hz``, ``label``, ``status``);
 * :class:`DampingCriterion` -- the speed below which every physical mode keeps a damping ratio
-  (:func:`railstab.analysis.critical.damping.damping_limit`: ``damping_limit_speed``,
+  (:func:`railstab.analysis.damping.damping_limit`: ``damping_limit_speed``,
   ``least_damping``, ``frequency_hz``, ``label``, ``status``);
 * :class:`NonlinearCriticalSpeeds` -- the nonlinear critical speed v1 by a method of
   :func:`railstab.analysis.bifurcation.bifurcation` (``nonlinear_critical_speed``,
@@ -430,7 +430,7 @@ class NonlinearCriticalSpeeds(Evaluator):
 @dataclass
 class DampingCriterion(Evaluator):
     """The speed in [vmin, vmax] below which every physical mode keeps the damping ratio
-    ``threshold`` (:func:`railstab.analysis.critical.damping.damping_limit`), at every point (the
+    ``threshold`` (:func:`railstab.analysis.damping.damping_limit`), at every point (the
     model rebuilt there).
 
     Parameters
@@ -455,7 +455,7 @@ class DampingCriterion(Evaluator):
     floats = ("damping_limit_speed", "least_damping", "frequency_hz")
 
     def check(self) -> None:
-        from ..analysis.critical.damping import parse_damping
+        from ..analysis.damping import parse_damping
 
         self.threshold = parse_damping(self.threshold)
         self.vmin, self.vmax = check_range(self.vmin, self.vmax, 1e-6)
@@ -464,7 +464,7 @@ class DampingCriterion(Evaluator):
         return ["damping_criterion", self.vmin, self.vmax, self.threshold]
 
     def one(self, model) -> dict:
-        from ..analysis.critical.damping import damping_limit
+        from ..analysis.damping import damping_limit
 
         res = damping_limit(model, self.vmin, self.vmax, self.threshold)
         rec = self.empty()

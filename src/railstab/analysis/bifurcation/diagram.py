@@ -140,7 +140,7 @@ class BifurcationResult:
                 seen[lab] = h
         ax.legend(seen.values(), seen.keys(), fontsize=8)
         ax.set_ylim(bottom=0)
-        return ax
+        return ax.figure
 
 
 def _continuation(result, model, field_, hopf, k, phase, scale, vmin, vmax, max_amplitude, on_point):

@@ -73,7 +73,12 @@ class CriticalSpeed:
     verification : int
         Of the evaluations, eigenvalue-only checks of the verification grid.
     notes : list of str
-        Doubts (an ambiguous count of zero eigenvalues).
+        Doubts (an ambiguous count of zero eigenvalues; a small or still shrinking margin at the
+        top of a range without a crossing).
+    margin_at_top : dict or None
+        Without a crossing: at the range's top, ``max_real`` (the largest Re p of the physical
+        eigenvalues, 1/s), ``damping_ratio`` of that eigenvalue and ``trend`` (its d/dV, 1/s per
+        m/s): how close the motion came (:func:`railstab.analysis.critical.solver.margin_at_top`).
     """
 
     model: Model
@@ -87,6 +92,7 @@ class CriticalSpeed:
     evaluations: int
     verification: int = 0
     notes: list[str] = field(default_factory=list)
+    margin_at_top: dict | None = None
 
     @property
     def critical_speed(self) -> float | None:
@@ -128,6 +134,7 @@ class CriticalSpeed:
                                     for p, lab in self.unstable_at_low_end],
             "crossings": [x.to_dict() for x in self.crossings],
             "notes": list(self.notes),
+            "margin_at_top": self.margin_at_top,
         }
 
     def plot(self, sweep=None, ax=None):
@@ -142,7 +149,8 @@ class CriticalSpeed:
 
         Returns
         -------
-        matplotlib.axes.Axes
+        matplotlib.figure.Figure
+            The figure (of ``ax`` when given): every result's ``.plot()`` returns one.
         """
         import matplotlib.pyplot as plt
 
@@ -157,7 +165,7 @@ class CriticalSpeed:
             ax.plot([x.speed * 3.6], [0.0], "o", color="C3", ms=8, zorder=5)
             ax.annotate(f"{x.speed * 3.6:.1f} km/h", (x.speed * 3.6, 0.0), textcoords="offset points",
                         xytext=(5, 8 + 14 * (i % 2)), fontsize=8)
-        return ax
+        return ax.figure
 
 
 def frequency_hz(eigenvalue: complex) -> float:

@@ -183,7 +183,47 @@ class CriticalSpeedSolver:
         if self._scales is None:
             self._scales = coordinate_scales(self.model)
         labelled = label_results(self.model, family, [r], self._scales)[0]
-        return to_result(self.model, self.method, vmin, vmax, tol, r, labelled)
+        res = to_result(self.model, self.method, vmin, vmax, tol, r, labelled)
+        if res.status == "stable-in-range":
+            res.margin_at_top = margin_at_top(self.formulation, vmax)
+            res.notes.extend(res.margin_at_top.pop("notes"))
+        return res
+
+
+#: A margin at the top of the range is small when the least stable mode's damping ratio there is
+#: below this (the 5 % of many operators' linear design criterion).
+SMALL_MARGIN = 0.05
+
+
+def margin_at_top(formulation, vmax: float) -> dict:
+    """How close the motion came to losing stability at the top of a range searched without a
+    crossing: max Re p of the physical eigenvalues at ``vmax`` (1/s), the damping ratio of that
+    eigenvalue, and the trend d(max Re p)/dV there (1/s per m/s, by a 1 % step below), with notes
+    when the margin is small (damping below :data:`SMALL_MARGIN`) or still shrinking."""
+    from ...linear.eigen import eigvals_stack
+    from ...linear.stability import cluster_mask
+
+    speeds = np.array([0.99 * vmax, vmax])
+    w = eigvals_stack(formulation.state_matrices(speeds))
+    phys = np.ones(w.shape, dtype=bool)
+    if formulation.family.cluster:
+        inside, _ = cluster_mask(w, formulation.family.cluster)
+        phys = ~inside
+    re = np.where(phys, w.real, -np.inf)
+    k = np.argmax(re, axis=1)
+    top = w[1, k[1]]
+    trend = float((re[1, k[1]] - re[0, k[0]]) / (speeds[1] - speeds[0]))
+    zeta = float(-top.real / abs(top)) if abs(top) > 0 else float("nan")
+    notes = []
+    if trend > 0:
+        notes.append(f"no crossing up to {vmax:.4g} m/s ({vmax * 3.6:.4g} km/h), but the largest Re p is still rising "
+                     f"there ({top.real:.3g} 1/s, d/dV {trend:.3g} 1/s per m/s; the least stable mode's damping "
+                     f"{100 * zeta:.3g} %): the critical speed may lie just above the range (a wider --range shows it)")
+    elif zeta < SMALL_MARGIN:
+        notes.append(f"no crossing up to {vmax:.4g} m/s, but the margin is small there: the least stable mode's "
+                     f"damping is {100 * zeta:.3g} % (max Re p {top.real:.3g} 1/s)")
+    return {"speed": float(vmax), "max_real": float(top.real), "eigenvalue": [float(top.real), float(top.imag)],
+            "damping_ratio": zeta, "trend": trend, "notes": notes}
 
 
 def critical_speed(model: Model | str, vmin, vmax, tol: float = 1e-6,

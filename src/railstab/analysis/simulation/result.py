@@ -191,4 +191,4 @@ class SimulationResult:
         ax.set_ylabel("displacement (mm, mrad)")
         ax.set_title(f"{self.model.name} at {self.speed * 3.6:.1f} km/h ({self.solver})", fontsize=10)
         ax.legend(fontsize=8)
-        return ax
+        return ax.figure

@@ -23,11 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...errors import RequestError
-from ...linear.eigen import eigvals_stack
-from ...linear.stability import cluster_mask
+from ..errors import RequestError
 
-__all__ = ["DampingLimit", "damping_limit", "least_damping", "parse_damping"]
+__all__ = ["DampingLimit", "damping_limit", "parse_damping"]
 
 
 def parse_damping(text, option: str = "--min-damping") -> float:
@@ -146,7 +144,7 @@ def damping_limit(model, vmin: float, vmax: float, threshold, points: int = 200)
     -------
     DampingLimit
     """
-    from ..tracking import sweep
+    from .tracking import sweep
 
     if not (0 < vmin < vmax):
         raise RequestError(f"--range: expected 0 < V1 < V2, got {vmin:g}:{vmax:g}")
