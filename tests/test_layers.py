@@ -9,7 +9,7 @@ import pytest
 SRC = Path(__file__).parents[1] / "src" / "railstab"
 
 #: The pipeline, bottom up: a module may import from its own level and the levels below.
-LEVELS = {"errors": 0, "version": 0, "resources": 1, "units": 1, "mechanics": 2, "model": 3, "linear": 3, "analysis": 4, "study": 5,
+LEVELS = {"errors": 0, "version": 0, "resources": 1, "units": 1, "display": 1, "mechanics": 2, "model": 3, "linear": 3, "analysis": 4, "study": 5,
           "report": 6, "cli": 7, "__main__": 8, "__init__": 8}
 
 

@@ -397,12 +397,12 @@ def test_eigenvalues_out_of_any_physical_range_are_refused_on_both_paths():
 def test_the_summary_says_how_many_points_took_the_fast_path():
     st = run_study("paper-18-100", ["spring_set_lateral"], np.array([[5e6], [-1.0], [6e6]]), 1.0, 100.0,
                    variant="SAJ", workers=1)
-    assert st.path.startswith("parametric fast path for 2 of 3 points")
+    assert st.computed_by.startswith("parametric fast path for 2 of 3 points")
     st = run_study("paper-18-100", ["spring_set_lateral"], np.array([[5e6], [6e6]]), 1.0, 100.0,
                    variant="SAJ", workers=1)
-    assert st.path == "parametric fast path (every point computed)"
+    assert st.computed_by == "parametric fast path (every point computed)"
     st = run_study("paper-18-100", ["model.speed"], np.array([[20.0]]), 1.0, 100.0, variant="SAJ", workers=1)
-    assert st.path.startswith("model rebuilt at every point: model.speed sets")
+    assert st.computed_by.startswith("model rebuilt at every point: model.speed sets")
 
 
 def test_a_chunk_stable_throughout_with_rebuilt_elements_stays_on_the_fast_path():

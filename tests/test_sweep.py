@@ -59,7 +59,7 @@ def test_tracking_through_a_near_crossing_with_weak_coupling():
 def test_sweep_crossings_agree_with_critical_speed():
     res = sweep("cooperrider", np.linspace(40.0, 100.0, 601))
     exact = critical_speed("cooperrider", 40.0, 100.0, all_crossings=True)
-    grid = [c["speed"] for c in res.crossings()]
+    grid = [c["speed"] for c in res.crossings]
     assert len(grid) == len(exact.crossings) == 3
     for g, e in zip(grid, exact.crossings):
         assert g == pytest.approx(e.speed, abs=0.05)
@@ -152,7 +152,7 @@ def test_progress_bar_draws_on_a_terminal():
 
 def test_undamped_modes_make_no_false_crossings():
     res = sweep("paper-18-100", np.linspace(1.0, 40.0, 40), variant="SF")
-    assert [round(c["speed"], 1) for c in res.crossings()] == [4.8]
+    assert [round(c["speed"], 1) for c in res.crossings] == [4.8]
 
 
 def test_nearly_repeated_real_eigenvalues_keep_their_tracks():

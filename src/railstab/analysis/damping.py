@@ -87,6 +87,16 @@ class DampingLimit:
     least_damping_speed: float = float("nan")
     below_at_low_end: list = None
 
+    def __repr__(self) -> str:
+        v = "none" if self.speed is None else f"{self.speed:.6g} m/s"
+        return (f"DampingLimit({100 * self.threshold:g} %, {self.status}, speed {v}, "
+                f"{len(self.below_at_low_end or [])} modes below at the low end)")
+
+    def _repr_html_(self) -> str:
+        from html import escape
+
+        return f"<div>{escape(self.summary())}</div>"
+
     @property
     def frequency_hz(self) -> float:
         return abs(self.eigenvalue.imag) / (2 * math.pi)

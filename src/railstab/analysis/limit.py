@@ -68,6 +68,21 @@ class StiffLimit:
             "unmatched": self.unmatched,
         }
 
+    def __repr__(self) -> str:
+        from ..display import model_title
+
+        rate = "" if self.rate is None else f", rate {self.rate:.3g}"
+        return (f"StiffLimit({model_title(self.model)!r}, {len(self.connections)} connections, directions "
+                f"{','.join(self.directions)}, {self.stiffness.size} stiffnesses {self.stiffness.min():.3g}-"
+                f"{self.stiffness.max():.3g}, {len(self.pairs)} pairs{rate})")
+
+    def _repr_html_(self) -> str:
+        from ..display import html_table
+
+        d = self.to_dict()
+        rows = [(k, v) for k, v in d.items() if isinstance(v, (int, float, str)) or v is None]
+        return html_table(repr(self), ("key", "value"), rows)
+
     def plot(self, mode: int | None = None, fig=None, components: int = 6):
         """The paper's Fig. 2: components of a mode's eigenvector against stiffness, the
         constrained values as asymptotes; and the eigenvalue paths in the complex plane.

@@ -192,6 +192,31 @@ class ModalAnalysis:
             out[m.kind] += 1
         return out
 
+    def __repr__(self) -> str:
+        from ..display import model_title
+
+        c = self.counts()
+        worst = self.least_stable
+        p = "" if worst is None else (f", least stable j={worst.index} p={worst.eigenvalue.real:.4g}"
+                                      f"{'+-'[worst.eigenvalue.imag < 0]}{abs(worst.eigenvalue.imag):.4g}i 1/s")
+        return (f"ModalAnalysis({model_title(self.model)!r}, V={self.speed:.4g} m/s, {self.verdict}, "
+                f"{c['physical']} physical of {len(self.modes)} eigenvalues{p})")
+
+    def _repr_html_(self) -> str:
+        from ..display import html_table
+
+        rows = [(m.index, f"{m.eigenvalue.real:.4g} {'+-'[m.eigenvalue.imag < 0]} {abs(m.eigenvalue.imag):.4g}i",
+                 f"{m.frequency_hz:.4g}" if m.eigenvalue.imag else "—", f"{100 * m.damping_ratio:.2f}", m.label)
+                for m in self.physical if m.eigenvalue.imag >= 0]
+        return html_table(self.summary(), ("j", "p (1/s)", "f_d (Hz)", "ζ (%)", "mode"), rows)
+
+    def to_frame(self):
+        """A pandas DataFrame: one row per eigenvalue (j, re, im, frequency_hz, damping_ratio, kind, label)."""
+        from ..display import frame
+
+        return frame([{"j": m.index, "re": m.eigenvalue.real, "im": m.eigenvalue.imag, "frequency_hz": m.frequency_hz,
+                       "damping_ratio": m.damping_ratio, "kind": m.kind, "label": m.label} for m in self.modes])
+
     def summary(self) -> str:
         """One-line verdict."""
         worst = self.least_stable

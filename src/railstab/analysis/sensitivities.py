@@ -96,6 +96,28 @@ class Sensitivity:
                                 "elasticity": self.elasticities[k]} for k in self.ranked()],
                 "skipped": self.skipped}
 
+    def __repr__(self) -> str:
+        from ..display import model_title
+
+        top = self.ranked()[:3]
+        return (f"Sensitivity({model_title(self.model)!r}, critical speed {self.critical_speed:.6g} m/s, "
+                f"{len(self.derivatives)} parameters; largest elasticities: "
+                + ", ".join(f"{n} {self.elasticities[n]:+.3f}" for n in top) + ")")
+
+    def _repr_html_(self) -> str:
+        from ..display import html_table
+
+        rows = [(n, f"{self.values[n]:.6g}", f"{self.derivatives[n]:.6g}", f"{self.elasticities[n]:+.4f}")
+                for n in self.ranked()]
+        return html_table(repr(self), ("parameter", "value (SI)", "dV_c/dθ", "elasticity"), rows)
+
+    def to_frame(self):
+        """A pandas DataFrame: one row per parameter (value, derivative, elasticity), ranked."""
+        from ..display import frame
+
+        return frame([{"parameter": n, "value": self.values[n], "derivative": self.derivatives[n],
+                       "elasticity": self.elasticities[n]} for n in self.ranked()])
+
     def plot(self, ax=None, count: int = 15):
         """A tornado chart of the elasticities."""
         import matplotlib.pyplot as plt

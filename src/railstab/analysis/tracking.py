@@ -106,6 +106,28 @@ class Sweep:
     #: Doubts about the classification of the eigenvalues.
     notes: list[str] = field(default_factory=list)
 
+    def __repr__(self) -> str:
+        from ..display import model_title
+
+        n = len(self.crossings)
+        return (f"Sweep({model_title(self.model)!r}, {self.speeds.size} speeds {self.speeds.min():.4g}-"
+                f"{self.speeds.max():.4g} m/s, {len(self.labels)} modes, {n} crossing{'s' if n != 1 else ''})")
+
+    def _repr_html_(self) -> str:
+        from ..display import html_table, model_title
+
+        with np.errstate(all="ignore"):
+            least = np.nanmin(np.where(np.isfinite(self.damping_ratio), self.damping_ratio, np.inf), axis=0)
+        rows = [(j + 1, lab, f"{100 * least[j]:.2f}") for j, lab in enumerate(self.labels)]
+        return html_table(f"{repr(self)}: {model_title(self.model)}", ("mode", "label", "least ζ (%) over the speeds"),
+                          rows)
+
+    def to_frame(self):
+        """A pandas DataFrame: one row per speed and mode (:meth:`to_records`)."""
+        from ..display import frame
+
+        return frame(self.to_records())
+
     @property
     def frequency_hz(self) -> np.ndarray:
         return np.abs(self.eigenvalues.imag) / (2 * math.pi)
@@ -120,8 +142,10 @@ class Sweep:
         """Largest real part over the modes at each speed (1/s)."""
         return np.nanmax(self.eigenvalues.real, axis=1)
 
+    @property
     def crossings(self) -> list[dict]:
-        """Where a mode's real part changes sign between grid points (linear interpolation)."""
+        """Where a mode's real part changes sign between grid points (linear interpolation): a list,
+        as :attr:`railstab.analysis.critical.CriticalSpeed.crossings` is."""
         out = []
         re = self.eigenvalues.real
         for j in range(re.shape[1]):
@@ -176,7 +200,7 @@ class Sweep:
                            "eigenvalues": [[float(p.real), float(p.imag)] if np.isfinite(p) else None
                                            for p in self.eigenvalues[:, j]]}
                           for j, lab in enumerate(self.labels)],
-                "crossings": self.crossings()}
+                "crossings": self.crossings}
 
     # ------------------------------------------------------------------------- plots
     def _colors(self):
@@ -268,7 +292,7 @@ class Sweep:
                            fontsize=8, color=cols[j])
             ax_z.plot(kmh, self.damping_ratio[:, j], color=cols[j], lw=1.2, label=f"{j + 1}: {self.labels[j]}")
             ax_f.plot(kmh, self.frequency_hz[:, j], color=cols[j], lw=1.2)
-        for c in self.crossings():
+        for c in self.crossings:
             if c["mode"] in modes and c["direction"] == "destabilising":
                 ax_rl.plot([0.0], [c["eigenvalue"][1]], "*", color="C3", ms=14, zorder=5)
                 ax_z.axvline(c["speed"] * 3.6, color="C3", lw=0.8, ls="--")

@@ -70,6 +70,29 @@ class Comparison:
     results: dict[str, ModalAnalysis]
     pairs: dict[str, list] = field(default_factory=dict)
 
+    def __repr__(self) -> str:
+        verdicts = ", ".join(f"{k} {r.verdict}" for k, r in self.results.items())
+        return f"Comparison({self.model_name!r}, V={self.speed:.4g} m/s: {verdicts})"
+
+    def _repr_html_(self) -> str:
+        from ..display import html_table
+
+        rows = []
+        for name, r in self.results.items():
+            w = r.least_stable
+            rows.append((name, r.verdict, "" if w is None else f"{w.eigenvalue.real:.4g} ± {abs(w.eigenvalue.imag):.4g}i",
+                         "" if w is None else w.label))
+        return html_table(repr(self), ("variant", "verdict", "least stable p (1/s)", "mode"), rows)
+
+    def to_frame(self):
+        """A pandas DataFrame: one row per variant and physical mode (variant, j, re, im, frequency_hz,
+        damping_ratio, label)."""
+        from ..display import frame
+
+        return frame([{"variant": name, "j": m.index, "re": m.eigenvalue.real, "im": m.eigenvalue.imag,
+                       "frequency_hz": m.frequency_hz, "damping_ratio": m.damping_ratio, "label": m.label}
+                      for name, r in self.results.items() for m in r.physical])
+
     @property
     def reference(self) -> str:
         return next(iter(self.results))

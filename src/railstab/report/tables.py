@@ -429,7 +429,7 @@ def sweep_table(res) -> str:
                      f"{v[k] * 3.6:.4g}", label))
     lines.append(_table(("mode", f"p at {v[0] * 3.6:.4g} km/h", f"p at {v[-1] * 3.6:.4g} km/h", "min damping",
                          "at km/h", "label"), rows, ["<", ">", ">", ">", ">", "<"]))
-    cross = res.crossings()
+    cross = res.crossings
     lines.append("")
     if cross:
         lines.append("Re p = 0 crossings (linear interpolation on the grid; 'railstab critical-speed' "
@@ -564,8 +564,8 @@ def study_table(st, output=None) -> str:
     lines = [f"{st.model_name}: {s['points']} points over {', '.join(st.names)}; {what}; {st.evaluated} computed"
              + (f", written to {output}" if output else "")]
     lines.append("status: " + ", ".join(f"{k} {v}" for k, v in s["status"].items()))
-    if getattr(st, "path", ""):
-        lines.append(f"computed on the {st.path}" if st.path.startswith("parametric") else st.path)
+    if st.computed_by:
+        lines.append(f"computed on the {st.computed_by}" if st.computed_by.startswith("parametric") else st.computed_by)
     c = s[st.quantity]
     factor, unit = (3.6, "km/h") if critical else (100.0, "%")
     if c["min"] is not None:

@@ -48,10 +48,30 @@ class Study:
     operating_speed: float | None = None
     evaluated: int = 0
     indices: dict | None = field(default=None)
-    #: How the points were computed: the parametric fast path, or why the model was rebuilt at every point.
-    path: str = ""
+    #: How the points were computed: the parametric fast path, or why the model was rebuilt at every point
+    #: (the computation's path, not the output file's).
+    computed_by: str = ""
     quantity: str = "critical_speed"
     order: tuple = ("critical_speed", "frequency_hz", "label", "status")
+
+    def __repr__(self) -> str:
+        s = self.summary()
+        q = s[self.quantity]
+        span = "" if q["min"] is None else f", {self.quantity} {q['min']:.5g}-{q['max']:.5g}"
+        return (f"Study({self.model_name!r}, {s['points']} points over {', '.join(self.names)}, "
+                + ", ".join(f"{k} {v}" for k, v in s["status"].items()) + span + ")")
+
+    def _repr_html_(self) -> str:
+        from ..display import html_table
+
+        cols = self.names + list(self.order)
+        return html_table(repr(self), cols, [[r[c] for c in cols] for r in self.records])
+
+    def to_frame(self):
+        """A pandas DataFrame: one row per point (the parameters, then the computed columns)."""
+        from ..display import frame
+
+        return frame(self.records)
 
     @property
     def records(self) -> list[dict]:

@@ -430,7 +430,7 @@ def _run(out, source, names, points, ev, variant, overrides, fast, workers, sche
     study = Study(names=list(names), points=points, columns=results,
                   speed_range=(ev.vmin, ev.vmax) if hasattr(ev, "vmax") else None, axes=axes,
                   distributions=distributions, model_name=base.name, operating_speed=base.speed,
-                  evaluated=len(todo), path=_path_count(path, fast_points, len(todo)), quantity=quantity,
+                  evaluated=len(todo), computed_by=_path_count(path, fast_points, len(todo)), quantity=quantity,
                   order=tuple(ev.columns))
     out.finish(study)
     return study

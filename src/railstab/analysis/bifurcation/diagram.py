@@ -87,6 +87,23 @@ class BifurcationResult:
         v2 = "none" if self.linear_critical_speed is None else f"{self.linear_critical_speed:.5g} m/s"
         return f"BifurcationResult({self.model.name!r}, {self.method}, linear {v2}, nonlinear {v1})"
 
+    def _repr_html_(self) -> str:
+        from ...display import html_table
+
+        rows = [(k, "none" if v is None else f"{v:.6g}") for k, v in self.estimates.items()]
+        rows += [("fold", f"{f.parameter:.6g} m/s, {1e3 * f.amplitude:.4g} mm") for f in self.folds]
+        if self.hopf is not None:
+            rows.append(("Hopf point", f"{self.hopf.parameter:.6g} m/s, {self.hopf.kind or 'kind unknown'}"))
+        return html_table(repr(self), ("", "m/s"), rows)
+
+    def to_frame(self):
+        """A pandas DataFrame of the branches' points (method, speed, amplitude, period, stable, max_floquet)."""
+        from ...display import frame
+
+        return frame([{"method": b["method"], "speed": v, "amplitude": a, "period": t, "stable": s, "max_floquet": m}
+                      for b in self.branches
+                      for v, a, t, s, m in zip(b["speed"], b["amplitude"], b["period"], b["stable"], b["max_floquet"])])
+
     def to_dict(self) -> dict:
         """The JSON document of ``railstab bifurcation --format json``."""
         hopf = None if self.hopf is None else self.hopf.to_dict()

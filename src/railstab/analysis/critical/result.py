@@ -46,6 +46,10 @@ class Crossing:
     derivative: complex
     shape: np.ndarray = field(repr=False, default=None)
 
+    def __repr__(self) -> str:
+        return (f"Crossing({self.speed:.6g} m/s, {self.direction} {self.kind} at {self.frequency_hz:.4g} Hz, "
+                f"{self.label!r})")
+
     def to_dict(self) -> dict:
         return {"speed": self.speed, "speed_kmh": self.speed * 3.6,
                 "eigenvalue": [self.eigenvalue.real, self.eigenvalue.imag], "kind": self.kind,
@@ -97,6 +101,29 @@ class CriticalSpeed:
     @property
     def critical_speed(self) -> float | None:
         return None if self.critical is None else self.critical.speed
+
+    def __repr__(self) -> str:
+        from ...display import model_title
+
+        lo, hi = self.speed_range
+        vc = "" if self.critical is None else f", critical_speed={self.critical.speed:.6g} m/s"
+        return (f"CriticalSpeed({model_title(self.model)!r}, range={lo:.4g}-{hi:.4g} m/s, {self.status}{vc}, "
+                f"{len(self.crossings)} crossing{'s' if len(self.crossings) != 1 else ''})")
+
+    def _repr_html_(self) -> str:
+        from ...display import html_table
+
+        rows = [(f"{x.speed:.6g}", f"{x.speed * 3.6:.6g}", x.direction, x.kind, f"{x.frequency_hz:.4g}", x.label)
+                for x in self.crossings]
+        return html_table(self.summary(), ("m/s", "km/h", "crossing", "kind", "Hz", "mode"), rows)
+
+    def to_frame(self):
+        """A pandas DataFrame of the crossings (speed, speed_kmh, direction, kind, frequency_hz, label)."""
+        from ...display import frame
+
+        return frame([{k: v for k, v in x.to_dict().items() if k not in ("eigenvalue", "derivative")}
+                      for x in self.crossings],
+                     columns=["speed", "speed_kmh", "kind", "direction", "frequency_hz", "label"])
 
     def summary(self) -> str:
         m = self.model

@@ -79,6 +79,13 @@ class SimulationResult:
         return (f"SimulationResult({self.model.name!r}, V={self.speed:.4g} m/s, {self.solver}, "
                 f"t=0..{self.t[-1]:.4g} s, {self.t.size} outputs, {self.steps} steps)")
 
+    def _repr_html_(self) -> str:
+        from ...display import html_table
+
+        amp = self.final_amplitude()
+        rows = [(c, f"{a:.4g}") for c, a in amp.items() if a > 0]
+        return html_table(repr(self), ("coordinate", "final half peak-to-peak (m or rad)"), rows)
+
     def coordinate(self, name: str) -> np.ndarray:
         """The time history of one coordinate (``"ws1.y"``)."""
         return self.q[:, self.coordinates.index(name)]
@@ -171,11 +178,10 @@ class SimulationResult:
 
     def to_frame(self):
         """A pandas DataFrame (t and every coordinate)."""
-        import pandas as pd
+        from ...display import frame
 
-        frame = pd.DataFrame(self.q, columns=self.coordinates)
-        frame.insert(0, "t", self.t)
-        return frame
+        return frame([{"t": t, **dict(zip(self.coordinates, q))} for t, q in zip(self.t.tolist(), self.q.tolist())],
+                     columns=["t"] + list(self.coordinates))
 
     def plot(self, coordinates=None, ax=None):
         """The time histories of ``coordinates`` (default: every lateral displacement ``.y``), matplotlib axes."""
