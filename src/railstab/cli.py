@@ -163,6 +163,8 @@ def _common(p: argparse.ArgumentParser, formats=("table", "json")) -> None:
                    help="override a parameter or key path, e.g. --set conicity=0.2 "
                         "--set 'connections.axlebox-*.stiffness.x=2e8' (repeatable)")
     p.add_argument("--format", choices=formats, default="table", help="output format (default table)")
+    p.add_argument("--units", choices=("m/s", "km/h"), help="the speed unit of the tables (default: m/s and km/h side "
+                   "by side); JSON and CSV stay SI, the JSON saying so in its 'units'")
     p.add_argument("--threads", type=_integer, default=None, metavar="N",
                    help="BLAS/LAPACK threads (default 1 for one model: on a small or busy machine more threads "
                         "make it slower, see docs/performance.md; studies: BLAS's own default, pool workers 1)")
@@ -288,6 +290,8 @@ def _add_compare(sub) -> None:
     cp.add_argument("--method", choices=("projector", "nullspace"), default="projector")
     cp.add_argument("--shapes", metavar="J[,J...]", help="mode shapes of the reference's modes J and their "
                     "counterparts, side by side (Table 3)")
+    cp.add_argument("--plot", metavar="FILE", help="every variant's eigenvalues in the complex plane, paired "
+                    "modes joined (png, svg, pdf)")
 
 
 def _add_limit(sub) -> None:
@@ -785,12 +789,16 @@ def _cmd_compare(args) -> int:
     from .model import parse_override
     from .report.tables import compare_table, to_json
 
+    _check_plot_path(args.plot)
     variants = _names(args.variants, "--variants")
     shapes = _numbers(args.shapes, "--shapes") if args.shapes is not None else None
     overrides = [parse_override(s) for s in args.overrides]
     res = compare(args.model or DEFAULT_MODEL, variants, speed=_speed(args.speed), method=args.method,
                   overrides=overrides)
     print(to_json(res.to_dict()) if args.format == "json" else compare_table(res, shapes))
+    if args.plot:
+        _agg()
+        _save(res.plot(), args.plot)
     return EXIT_OK
 
 
@@ -1422,6 +1430,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.command is None:
             return _cmd_none(parser)
         _refuse_empty(args)
+        from .report.tables import set_speed_unit
+
+        set_speed_unit(getattr(args, "units", None))
         threads = getattr(args, "threads", None)
         with _threads(threads if threads is not None or args.command == "study" else 1):
             status = {"modes": _cmd_modes, "check": _cmd_check, "models": _cmd_models,

@@ -311,6 +311,46 @@ def csv_number(cell: str) -> float:
     return value
 
 
+#: The SI unit of a key path's last keys (for the axes of plots over key paths).
+KEY_UNITS = {"mass": "kg", "yaw_inertia": "kg*m^2", "roll_inertia": "kg*m^2", "pitch_inertia": "kg*m^2",
+             "spin_inertia": "kg*m^2", "rolling_radius": "m", "half_contact_distance": "m", "conicity": "1",
+             "friction": "1", "normal_load": "N", "f11": "N", "f22": "N", "clearance": "m", "position": "m"}
+
+
+def si_unit(value) -> str | None:
+    """The SI unit of a written value ("1823 kN/m" -> "N/m"; "0.15" -> None: a bare number)."""
+    if not isinstance(value, str):
+        return None
+    try:
+        _, dims = parse_value(value)
+    except ValueError:
+        return None
+    if dims is None:
+        return None
+    d = dict(dims)
+    for name, (want, unit) in DIMENSIONS.items():
+        if want == d:
+            return unit
+    return None
+
+
+def parameter_unit(model, name: str) -> str:
+    """The SI unit of a study's parameter or key path ("" when unknown or dimensionless): from the
+    value written in the file, or the key path's last keys."""
+    raw = (getattr(model, "parameters", None) or {}).get(name)
+    unit = si_unit(raw)
+    if unit:
+        return unit
+    parts = name.split(".")
+    if len(parts) >= 2 and parts[-2] in ("stiffness", "damping"):
+        rotation = parts[-1] in ("roll", "pitch", "yaw")
+        if parts[-2] == "stiffness":
+            return "N*m/rad" if rotation else "N/m"
+        return "N*m*s/rad" if rotation else "N*s/m"
+    unit = KEY_UNITS.get(parts[-1], "")
+    return "" if unit == "1" else unit
+
+
 def dimension_words(dims) -> str:
     """A dimensionality (as :func:`parse_value` gives it) in words: "a stiffness (N/m)"."""
     return _dimension_name(dict(dims or ()))

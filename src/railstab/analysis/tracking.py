@@ -203,11 +203,12 @@ class Sweep:
                 "crossings": self.crossings}
 
     # ------------------------------------------------------------------------- plots
-    def _colors(self):
-        import matplotlib.pyplot as plt
-
-        cmap = plt.get_cmap("tab20")
-        return [cmap(j % 20) for j in range(len(self.labels))]
+    @staticmethod
+    def _styles(modes) -> dict:
+        """A colour and line style per drawn mode: the ten colours of a qualitative palette in turn,
+        so that neighbours in the list differ, then again with another line style."""
+        dashes = ("-", "--", ":", "-.")
+        return {j: (f"C{k % 10}", dashes[(k // 10) % len(dashes)]) for k, j in enumerate(modes)}
 
     def _mode_numbers(self, modes) -> list[int]:
         """Mode numbers (1-based, as in the tables), checked: each an integer from 1 to the number of modes."""
@@ -240,13 +241,15 @@ class Sweep:
         if ax is None:
             _, ax = plt.subplots(figsize=(7, 4.5))
         kmh = self.speeds * 3.6
-        cols = self._colors()
-        for j in (m - 1 for m in (self.light_modes() if modes is None else self._mode_numbers(modes))):
-            ax.plot(kmh, self.eigenvalues[:, j].real, color=cols[j], lw=1.4, label=f"{j + 1}: {self.labels[j]}")
+        drawn = [m - 1 for m in (self.light_modes() if modes is None else self._mode_numbers(modes))]
+        styles = self._styles(drawn)
+        for j in drawn:
+            col, ls = styles[j]
+            ax.plot(kmh, self.eigenvalues[:, j].real, color=col, ls=ls, lw=1.4, label=f"{j + 1}: {self.labels[j]}")
         ax.axhline(0.0, color="k", lw=0.8)
         ax.set_xlabel("speed (km/h)")
         ax.set_ylabel("Re p (1/s)")
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
         m = self.model
         ax.set_title(m.name + (f" [{m.variant}]" if m.variant else ""), fontsize=10)
         return ax
@@ -281,22 +284,31 @@ class Sweep:
         modes = self.light_modes() if modes is None else self._mode_numbers(modes)
         kmh = self.speeds * 3.6
         norm = Normalize(vmin=kmh.min(), vmax=kmh.max())
-        cols = self._colors()
+        styles = self._styles([m - 1 for m in modes])
         sc = None
         for j in (m - 1 for m in modes):
             p = self.eigenvalues[:, j]
-            ax_rl.plot(p.real, p.imag, color=cols[j], lw=0.8, alpha=0.6)
+            col, ls = styles[j]
+            ax_rl.plot(p.real, p.imag, color=col, ls=ls, lw=0.8, alpha=0.6)
             sc = ax_rl.scatter(p.real, p.imag, c=kmh, cmap="viridis", norm=norm, s=6, zorder=3)
             k = int(np.nanargmax(p.real))
             ax_rl.annotate(str(j + 1), (p.real[k], p.imag[k]), textcoords="offset points", xytext=(4, 4),
-                           fontsize=8, color=cols[j])
-            ax_z.plot(kmh, self.damping_ratio[:, j], color=cols[j], lw=1.2, label=f"{j + 1}: {self.labels[j]}")
-            ax_f.plot(kmh, self.frequency_hz[:, j], color=cols[j], lw=1.2)
+                           fontsize=8, color=col)
+            ax_z.plot(kmh, self.damping_ratio[:, j], color=col, ls=ls, lw=1.2, label=f"{j + 1}: {self.labels[j]}")
+            ax_f.plot(kmh, self.frequency_hz[:, j], color=col, ls=ls, lw=1.2)
+        marked = set()
         for c in self.crossings:
-            if c["mode"] in modes and c["direction"] == "destabilising":
-                ax_rl.plot([0.0], [c["eigenvalue"][1]], "*", color="C3", ms=14, zorder=5)
-                ax_z.axvline(c["speed"] * 3.6, color="C3", lw=0.8, ls="--")
-                ax_f.axvline(c["speed"] * 3.6, color="C3", lw=0.8, ls="--")
+            if c["mode"] not in modes:
+                continue
+            lost = c["direction"] == "destabilising"
+            col, what = ("C3", "loss of stability") if lost else ("C2", "re-stabilisation")
+            ax_rl.plot([0.0], [c["eigenvalue"][1]], "*", color=col, ms=14, zorder=5,
+                       label=None if what in marked else what)
+            ax_z.axvline(c["speed"] * 3.6, color=col, lw=0.8, ls="--")
+            ax_f.axvline(c["speed"] * 3.6, color=col, lw=0.8, ls="--")
+            marked.add(what)
+        if marked:
+            ax_rl.legend(fontsize=7, loc="lower left")
         ax_rl.axvline(0.0, color="k", lw=0.8)
         ax_rl.set_xlabel("Re p (1/s)")
         ax_rl.set_ylabel("Im p (1/s)")
@@ -309,8 +321,10 @@ class Sweep:
                          label=f"criterion {100 * min_damping.threshold:g} %")
             if min_damping.speed is not None:
                 ax_z.axvline(min_damping.speed * 3.6, color="tab:orange", lw=1.0, ls=":")
-        ax_z.set_ylabel("damping ratio")
-        ax_z.legend(fontsize=7, loc="best")
+        ax_z.set_ylabel("damping ratio ζ (1)")
+        # the legend below the figure, where it hides no data
+        handles, names = ax_z.get_legend_handles_labels()
+        fig.legend(handles, names, fontsize=7, loc="outside lower center", ncol=2)
         ax_f.set_xlabel("speed (km/h)")
         ax_f.set_ylabel("frequency (Hz)")
         m = self.model

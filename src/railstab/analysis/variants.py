@@ -104,6 +104,38 @@ class Comparison:
                 return mb, m, d
         return None
 
+    def plot(self, ax=None):
+        """The physical eigenvalues of every variant in the complex plane (Im against Re, 1/s), one
+        marker and colour per variant, each paired mode joined to its reference by a thin line.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(7, 5))
+        markers = "osD^v<>ph*"
+        for k, (name, res) in enumerate(self.results.items()):
+            ev = np.array([m.eigenvalue for m in res.physical if m.eigenvalue.imag >= 0])
+            ax.plot(ev.real, ev.imag, markers[k % len(markers)], color=f"C{k % 10}", mfc="none", linestyle="none",
+                    label=f"{name} ({res.verdict})")
+        for k, (name, prs) in enumerate(self.pairs.items(), start=1):
+            for a, b, _, _ in prs:
+                if a.eigenvalue.imag >= 0:
+                    ax.plot([a.eigenvalue.real, b.eigenvalue.real], [a.eigenvalue.imag, b.eigenvalue.imag],
+                            color=f"C{k % 10}", lw=0.6, alpha=0.6)
+        phys = [m.eigenvalue.real for r in self.results.values() for m in r.physical]
+        if phys and min(phys) < -200.0:
+            ax.set_xscale("symlog", linthresh=10.0)
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.set_xlabel("Re p (1/s)")
+        ax.set_ylabel("Im p (1/s)")
+        ax.set_title(f"{self.model_name} at {self.speed:.4g} m/s ({self.speed * 3.6:.4g} km/h)", fontsize=10)
+        ax.legend(fontsize=8, title="variant")
+        return ax.figure
+
     def to_dict(self) -> dict:
         ref = self.reference
         return {

@@ -34,8 +34,51 @@ def _model_title(m) -> str:
     return m.name + (f", variant {m.variant}" if m.variant else "")
 
 
+#: The units of the numbers of the JSON documents, added to every command's document as ``units``
+#: (the keys keep their names; every number is SI but for those named ``*_kmh``).
+JSON_UNITS = {"speed": "m/s", "range": "m/s", "critical_speed": "m/s", "linear_critical_speed": "m/s",
+              "nonlinear_critical_speed": "m/s", "speed_kmh": "km/h", "critical_speed_kmh": "km/h",
+              "frequency_hz": "Hz", "eigenvalue": "1/s ([Re p, Im p])", "margin": "1/s",
+              "damping_ratio": "1 (zeta = -Re p/|p|; 0.05 is 5 %)", "threshold": "1 (a damping ratio)",
+              "derivative": "1/s per m/s", "amplitude": "m", "period": "s", "duration": "s", "t": "s",
+              "stiffness": "N/m (rotations N*m/rad)", "damping": "N*s/m (rotations N*m*s/rad)",
+              "coordinates": "m (x, y, z), rad (rotations)"}
+
+#: The speed unit of the tables (``railstab … --units``): None prints m/s and km/h side by side.
+SPEED_UNIT: str | None = None
+
+
+def set_speed_unit(unit: str | None) -> None:
+    """The speed unit of the tables: "m/s", "km/h" or None (both)."""
+    global SPEED_UNIT
+    if unit not in (None, "m/s", "km/h"):
+        raise ValueError(f"speed unit: expected m/s or km/h, got {unit!r}")
+    SPEED_UNIT = unit
+
+
+def speed_text(v: float, digits: int = 4) -> str:
+    """A speed in the tables' unit (:data:`SPEED_UNIT`): "63.13 m/s (227.3 km/h)", "227.3 km/h" or "63.13 m/s"."""
+    if SPEED_UNIT == "km/h":
+        return f"{v * 3.6:.{digits}g} km/h"
+    if SPEED_UNIT == "m/s":
+        return f"{v:.{digits}g} m/s"
+    return f"{v:.{digits}g} m/s ({v * 3.6:.{digits}g} km/h)"
+
+
+def range_text(lo: float, hi: float, digits: int = 4) -> str:
+    """A speed range in the tables' unit."""
+    if SPEED_UNIT == "km/h":
+        return f"{lo * 3.6:.{digits}g}-{hi * 3.6:.{digits}g} km/h"
+    if SPEED_UNIT == "m/s":
+        return f"{lo:.{digits}g}-{hi:.{digits}g} m/s"
+    return f"{lo:.{digits}g}-{hi:.{digits}g} m/s ({lo * 3.6:.{digits}g}-{hi * 3.6:.{digits}g} km/h)"
+
+
 def to_json(doc) -> str:
-    """JSON text with NaN and infinity written as null."""
+    """JSON text with NaN and infinity written as null; a command's document (a dict with a
+    ``model``) gains ``units`` (:data:`JSON_UNITS`)."""
+    if isinstance(doc, dict) and "model" in doc and "units" not in doc:
+        doc = {**doc, "units": JSON_UNITS}
     def clean(x):
         if isinstance(x, float) and not math.isfinite(x):
             return None
@@ -144,7 +187,7 @@ def _title(result: ModalAnalysis) -> str:
     m = result.model
     v = result.speed
     var = f", variant {m.variant}" if m.variant else ""
-    return f"{m.name}{var}\nV = {v:.4g} m/s ({v * 3.6:.4g} km/h), method {result.method}"
+    return f"{m.name}{var}\nV = {speed_text(v)}, method {result.method}"
 
 
 def modes_table(result: ModalAnalysis, show_all: bool = False) -> str:
@@ -287,7 +330,7 @@ def check_table(report: dict) -> str:
     if r["variant"]:
         lines.append(f"variant: {r['variant']}")
     if r["speed"]:
-        lines.append(f"default speed: {r['speed']:.4g} m/s ({r['speed'] * 3.6:.4g} km/h)")
+        lines.append(f"default speed: {speed_text(r['speed'])}")
     lines.append(f"OK: the model is valid. {len(r['coordinates'])} coordinates, "
                  f"{r['constraints']['rows']} constraint rows, rank {r['constraints']['rank']}")
     lines.append("")
@@ -372,33 +415,34 @@ def critical_table(res) -> str:
     m = res.model
     lo, hi = res.speed_range
     lines = [_model_title(m),
-             f"range {lo:.4g}-{hi:.4g} m/s ({lo * 3.6:.4g}-{hi * 3.6:.4g} km/h), method {res.method}, "
-             f"tol {res.tol:g}", ""]
+             f"range {range_text(lo, hi)}, method {res.method}, tol {res.tol:g}", ""]
     if res.status == "unstable-at-low-end":
-        lines.append(f"ALREADY UNSTABLE at {lo:.4g} m/s ({lo * 3.6:.4g} km/h), the low end of the range:")
+        lines.append(f"ALREADY UNSTABLE at {speed_text(lo)}, the low end of the range:")
         for p, label in res.unstable_at_low_end:
             lines.append(f"  p = {format_eigenvalue(p)} 1/s, {abs(p.imag) / (2 * math.pi):.4g} Hz, {label}")
     elif res.critical is None:
         lines.append("stable over the whole range: no critical speed")
         top = res.margin_at_top
         if top is not None:
-            lines.append(f"  at {hi:.4g} m/s: largest Re p {top['max_real']:.4g} 1/s (damping "
+            lines.append(f"  at {speed_text(hi)}: largest Re p {top['max_real']:.4g} 1/s (damping "
                          f"{100 * top['damping_ratio']:.3g} %), {'rising' if top['trend'] > 0 else 'falling'} "
                          f"with the speed ({top['trend']:.3g} 1/s per m/s: the margin "
                          f"{'shrinking' if top['trend'] > 0 else 'growing'})")
     else:
         c = res.critical
-        lines.append(f"critical speed: {c.speed:.7g} m/s = {c.speed * 3.6:.7g} km/h")
+        lines.append(f"critical speed: {c.speed:.7g} m/s = {c.speed * 3.6:.7g} km/h" if SPEED_UNIT is None else
+                     f"critical speed: {speed_text(c.speed, 7)}")
         lines.append(f"  mode: {c.label}")
         lines.append(f"  {'Hopf (a complex pair)' if c.kind == 'hopf' else 'divergence (a real eigenvalue)'}"
                      f" at {c.frequency_hz:.4g} Hz, p = {format_eigenvalue(c.eigenvalue)} 1/s, "
                      f"d(Re p)/dV = {c.derivative.real:.4g} 1/s per m/s")
     if len(res.crossings) > 1 or (res.crossings and res.critical is None):
         lines.append("")
-        rows = [(f"{x.speed:.7g}", f"{x.speed * 3.6:.7g}", x.direction, x.kind, f"{x.frequency_hz:.4g}", x.label)
-                for x in res.crossings]
-        lines.append(_table(("m/s", "km/h", "crossing", "kind", "Hz", "mode"), rows,
-                            [">", ">", "<", "<", ">", "<"]))
+        units = ("m/s", "km/h") if SPEED_UNIT is None else (SPEED_UNIT,)
+        rows = [tuple(f"{x.speed * (3.6 if u == 'km/h' else 1.0):.7g}" for u in units)
+                + (x.direction, x.kind, f"{x.frequency_hz:.4g}", x.label) for x in res.crossings]
+        lines.append(_table(units + ("crossing", "kind", "Hz", "mode"), rows,
+                            [">"] * len(units) + ["<", "<", ">", "<"]))
     for note in res.notes:
         lines.append(f"note: {note}")
     lines.append("")
@@ -413,9 +457,9 @@ def sweep_table(res) -> str:
     m = res.model
     v = res.speeds
     lines = [_model_title(m),
-             f"{len(v)} speeds {v[0]:.4g}-{v[-1]:.4g} m/s ({v[0] * 3.6:.4g}-{v[-1] * 3.6:.4g} km/h), "
-             f"method {res.method}, {len(res.labels)} tracked modes", ""]
+             f"{len(v)} speeds {range_text(v[0], v[-1])}, method {res.method}, {len(res.labels)} tracked modes", ""]
     z = res.damping_ratio
+    f, u = (1.0, "m/s") if SPEED_UNIT == "m/s" else (3.6, "km/h")
     rows = []
     for j, label in enumerate(res.labels):
         col = z[:, j]
@@ -426,16 +470,16 @@ def sweep_table(res) -> str:
         last = res.eigenvalues[-1, j]
         rows.append((j + 1, format_eigenvalue(first) if np.isfinite(first) else "",
                      format_eigenvalue(last) if np.isfinite(last) else "", f"{col[k]:.4f}",
-                     f"{v[k] * 3.6:.4g}", label))
-    lines.append(_table(("mode", f"p at {v[0] * 3.6:.4g} km/h", f"p at {v[-1] * 3.6:.4g} km/h", "min damping",
-                         "at km/h", "label"), rows, ["<", ">", ">", ">", ">", "<"]))
+                     f"{v[k] * f:.4g}", label))
+    lines.append(_table(("mode", f"p at {v[0] * f:.4g} {u}", f"p at {v[-1] * f:.4g} {u}", "min damping",
+                         f"at {u}", "label"), rows, ["<", ">", ">", ">", ">", "<"]))
     cross = res.crossings
     lines.append("")
     if cross:
         lines.append("Re p = 0 crossings (linear interpolation on the grid; 'railstab critical-speed' "
                      "locates them exactly):")
         for c in cross:
-            lines.append(f"  {c['speed']:.5g} m/s ({c['speed'] * 3.6:.5g} km/h): mode {c['mode']} "
+            lines.append(f"  {speed_text(c['speed'], 5)}: mode {c['mode']} "
                          f"{c['direction']}, {c['frequency_hz']:.3g} Hz, {c['label']}")
     else:
         lines.append("no mode crosses Re p = 0 on the grid")
@@ -448,7 +492,7 @@ def compare_table(cmp, shapes=None) -> str:
     ref_name = names[0]
     ref = cmp.results[ref_name]
     v = cmp.speed
-    lines = [f"{cmp.model_name}", f"V = {v:.4g} m/s ({v * 3.6:.4g} km/h); modes paired with {ref_name} by MAC "
+    lines = [f"{cmp.model_name}", f"V = {speed_text(v)}; modes paired with {ref_name} by MAC "
              f"and eigenvalue (MAC >= 0.5)", ""]
     counts = [(n, r.counts()) for n, r in cmp.results.items()]
     lines.append(_table(("variant", "constraint rows", "physical", "zero", "spurious", "verdict"),
@@ -558,7 +602,7 @@ def study_table(st, output=None) -> str:
     nonlinear = st.quantity == "nonlinear_critical_speed"
     if critical:
         lo, hi = st.speed_range
-        what = f"{'nonlinear ' if nonlinear else ''}critical speed searched in {lo * 3.6:.4g}-{hi * 3.6:.4g} km/h"
+        what = f"{'nonlinear ' if nonlinear else ''}critical speed searched in {range_text(lo, hi)}"
     else:
         what = "least damping ratio of the oscillatory modes"
     lines = [f"{st.model_name}: {s['points']} points over {', '.join(st.names)}; {what}; {st.evaluated} computed"
@@ -567,7 +611,7 @@ def study_table(st, output=None) -> str:
     if st.computed_by:
         lines.append(f"computed on the {st.computed_by}" if st.computed_by.startswith("parametric") else st.computed_by)
     c = s[st.quantity]
-    factor, unit = (3.6, "km/h") if critical else (100.0, "%")
+    factor, unit = ((1.0, "m/s") if SPEED_UNIT == "m/s" else (3.6, "km/h")) if critical else (100.0, "%")
     if c["min"] is not None:
         lines.append(f"{st.quantity.replace('_', ' ') if critical else 'least damping ratio'} ({unit}): " + ", ".join(
             f"{k} {v * factor:.2f}" for k, v in c.items() if v is not None))
@@ -582,13 +626,13 @@ def study_table(st, output=None) -> str:
             v = r[st.quantity]
             extra = []
             if nonlinear:
-                extra = ["" if r[c] is None else f"{r[c] * 3.6:.3f}" for c in ("linear_critical_speed", "fold_speed")]
+                extra = ["" if r[c] is None else f"{r[c] * factor:.3f}" for c in ("linear_critical_speed", "fold_speed")]
                 extra.append(r["hopf_kind"])
             rows.append([f"{r[n]:.6g}" for n in st.names] +
                         ["" if v is None else f"{v * factor:.3f}"] + extra +
                         ["" if r["frequency_hz"] is None else f"{r['frequency_hz']:.3f}", r["status"], r["label"]])
-        head = ["v1 (km/h)", "v2 linear (km/h)", "fold (km/h)", "Hopf"] if nonlinear else \
-            ["V_c (km/h)" if st.quantity == "critical_speed" else "V_ζ (km/h)" if critical else "damping (%)"]
+        head = [f"v1 ({unit})", f"v2 linear ({unit})", f"fold ({unit})", "Hopf"] if nonlinear else \
+            [f"V_c ({unit})" if st.quantity == "critical_speed" else f"V_ζ ({unit})" if critical else "damping (%)"]
         lines.append(_table(st.names + head + ["Hz", "status", "mode"], rows,
                             [">"] * len(st.names) + [">"] * (len(head) - nonlinear) + ["<"] * nonlinear
                             + [">", "<", "<"]))
@@ -598,7 +642,7 @@ def study_table(st, output=None) -> str:
 def sensitivity_table(res) -> str:
     """Elasticities of the critical speed, ranked."""
     lines = [f"{res.model.name}" + (f", variant {res.model.variant}" if res.model.variant else ""),
-             f"critical speed {res.critical_speed:.6g} m/s ({res.critical_speed * 3.6:.6g} km/h), {res.label}", ""]
+             f"critical speed {speed_text(res.critical_speed, 6)}, {res.label}", ""]
     rows = [(n, f"{res.values[n]:.6g}", f"{res.derivatives[n]:.6g}", f"{res.elasticities[n]:+.4f}")
             for n in res.ranked()]
     lines.append(_table(("parameter", "value (SI)", "dV_c/dθ (m/s per SI unit)", "elasticity"), rows,
@@ -690,7 +734,7 @@ def simulation_table(result, summary: dict) -> str:
     h = summary["hunting"]
     m = result.model
     lines = [f"{m.name}" + (f", variant {m.variant}" if m.variant else ""),
-             f"V = {result.speed:.4g} m/s ({result.speed * 3.6:.4g} km/h), {summary['duration']:.4g} s, solver "
+             f"V = {speed_text(result.speed)}, {summary['duration']:.4g} s, solver "
              f"{result.solver}, {summary['steps']} steps, max constraint residual "
              f"{summary['max_constraint_residual']:.2g} m", ""]
     if h["detected"]:
@@ -727,7 +771,7 @@ def bifurcation_table(res) -> str:
     head = d["model"] + (f", variant {d['variant']}" if d["variant"] else "")
 
     def speed(v):
-        return "none" if v is None else f"{v:.5g} m/s ({v * 3.6:.5g} km/h)"
+        return "none" if v is None else speed_text(v, 5)
 
     lines = [head, f"range {d['range'][0]:g}-{d['range'][1]:g} m/s, amplitude: the peak of {d['coordinate']}", "",
              f"linear critical speed:    {speed(d['linear_critical_speed'])}"]

@@ -21,6 +21,7 @@ import numpy as np
 from ..errors import ModelError, RailstabWarning, RequestError
 from ..model.files import check_overrides
 from ..resources import cores
+from ..units import parameter_unit
 from .evaluate import CriticalSpeeds, Evaluator, path_note
 from .execute import ModelSource, base_model, evaluate_chunk, executor
 from .result import Study
@@ -431,6 +432,6 @@ def _run(out, source, names, points, ev, variant, overrides, fast, workers, sche
                   speed_range=(ev.vmin, ev.vmax) if hasattr(ev, "vmax") else None, axes=axes,
                   distributions=distributions, model_name=base.name, operating_speed=base.speed,
                   evaluated=len(todo), computed_by=_path_count(path, fast_points, len(todo)), quantity=quantity,
-                  order=tuple(ev.columns))
+                  order=tuple(ev.columns), units={n: parameter_unit(base, n) for n in names})
     out.finish(study)
     return study
