@@ -168,3 +168,15 @@ def test_the_report_in_a_real_browser(cli, tmp_path):
     image = np.asarray(Image.open(BytesIO(png)).convert("L"), dtype=float)
     assert image.shape[0] > 2000 and image.std() > 10          # not blank: text, tables and figures
     (tmp_path / "report.png").write_bytes(png)
+
+
+def test_the_report_as_pdf(cli, tmp_path):
+    if shutil.which("chromium") is None and shutil.which("chromium-browser") is None:
+        pytest.skip("no Chromium on this machine (Debian: apt-get install chromium; CI installs it)")
+    out = tmp_path / "report.pdf"
+    code, text, err = cli("report", "cooperrider", "--format", "pdf", "-o", out)
+    assert code == 0, err
+    data = out.read_bytes()
+    assert data.startswith(b"%PDF") and len(data) > 50_000
+    code, _, err = cli("report", "cooperrider", "--format", "pdf", "-o", tmp_path / "r.html")
+    assert code == 2 and ".pdf" in err

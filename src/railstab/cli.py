@@ -567,7 +567,7 @@ def _add_report(sub) -> None:
                                     "mode), the critical speeds, the root locus and damping against speed, and "
                                     "on request a damping criterion, the stiff limit and the nonlinear critical "
                                     "speed.")
-    _common(rp, formats=("html", "json"))
+    _common(rp, formats=("html", "json", "pdf"))
     rp.add_argument("--speed", help="the eigenvalue table's speed, m/s or with units (default the model's)")
     rp.add_argument("--range", dest="speed_range", default=DEFAULT_RANGE, metavar="VMIN:VMAX",
                     help=f"the speed range of the critical speed and the plots (default {DEFAULT_RANGE})")
@@ -576,8 +576,9 @@ def _add_report(sub) -> None:
     rp.add_argument("--limit", action="store_true", help="add the stiff-limit table (railstab limit)")
     rp.add_argument("--nonlinear", choices=("continuation", "brute-force", "ramp", "quasi-linear"),
                     help="add the nonlinear critical speed by this method (railstab bifurcation; can take minutes)")
-    rp.add_argument("--output", "-o", default="report.html", metavar="FILE",
-                    help="the HTML file (default report.html; --format json prints the numbers instead)")
+    rp.add_argument("--output", "-o", metavar="FILE",
+                    help="the HTML file (default report.html), or with --format pdf the PDF (default report.pdf, "
+                    "printed by a headless Chromium); --format json prints the numbers instead")
 
 
 def _cmd_report(args) -> int:
@@ -595,7 +596,12 @@ def _cmd_report(args) -> int:
         done[0] += 1
         bar(done[0], steps)
 
-    if args.format != "json" and not args.output.lower().endswith((".html", ".htm")):
+    pdf = args.format == "pdf"
+    if args.output is None:
+        args.output = "report.pdf" if pdf else "report.html"
+    if pdf and not args.output.lower().endswith(".pdf"):
+        raise RequestError(f"--output: expected a .pdf file with --format pdf, got {args.output!r}")
+    if args.format not in ("json", "pdf") and not args.output.lower().endswith((".html", ".htm")):
         raise RequestError(f"--output: expected an .html file, got {args.output!r}")
     if args.min_damping is not None:
         from .analysis.damping import parse_damping
@@ -610,7 +616,7 @@ def _cmd_report(args) -> int:
         print(to_json(rep.to_dict()))
         return EXIT_OK
     try:
-        rep.save(args.output)
+        rep.save_pdf(args.output) if pdf else rep.save(args.output)
     except OSError as exc:
         raise RequestError(f"--output: cannot write {args.output!r}: {exc}") from None
     print(f"wrote {args.output}: {rep.critical.summary()}")

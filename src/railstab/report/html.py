@@ -97,6 +97,42 @@ class Report:
         path.write_text(self.html(), encoding="utf-8")
         return path
 
+    def save_pdf(self, path, browser: str | None = None) -> Path:
+        """Print the page to PDF with a headless Chromium (``browser``, default the one on the PATH);
+        the animation is printed as its first frame.
+
+        Raises
+        ------
+        RequestError
+            When no Chromium is installed, or it fails.
+        """
+        import shutil
+        import subprocess
+        import tempfile
+
+        from ..errors import RequestError
+
+        exe = browser or shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+        if exe is None:
+            raise RequestError("--format pdf needs Chromium (Debian: apt-get install chromium); --format html "
+                               "writes the page, which any browser prints")
+        path = Path(path).resolve()
+        with tempfile.TemporaryDirectory() as tmp:
+            page = Path(tmp) / "report.html"
+            page.write_text(self.html(), encoding="utf-8")
+            args = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                    f"--user-data-dir={tmp}/profile", "--no-pdf-header-footer", f"--print-to-pdf={path}",
+                    page.as_uri()]
+            try:
+                done = subprocess.run(args, capture_output=True, text=True, timeout=120)
+            except (OSError, subprocess.TimeoutExpired) as exc:
+                raise RequestError(f"--format pdf: Chromium failed: {exc}") from None
+        if done.returncode != 0 or not path.is_file() or path.stat().st_size == 0:
+            raise RequestError(f"--format pdf: Chromium failed (exit {done.returncode}): "
+                               f"{done.stderr.strip().splitlines()[-1] if done.stderr.strip() else 'no output'}")
+        return path
+
     def _repr_html_(self) -> str:
         c = self.critical
         v = "none in range" if c.critical is None else f"{c.critical.speed * 3.6:.5g} km/h"

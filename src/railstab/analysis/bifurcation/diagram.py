@@ -116,7 +116,7 @@ class BifurcationResult:
                 "evaluations": int(self.evaluations), "notes": list(self.notes)}
 
     def plot(self, ax=None):
-        """The bifurcation diagram: amplitude (mm) against speed (km/h), matplotlib axes."""
+        """The bifurcation diagram: amplitude (mm) against speed (km/h); a Figure."""
         import matplotlib.pyplot as plt
 
         if ax is None:
@@ -134,8 +134,9 @@ class BifurcationResult:
                     part = np.where(stable == flag, a, np.nan)
                     # join the pieces where the stability changes
                     edge = np.flatnonzero(np.diff(stable.astype(int)) != 0)
-                    for k in edge:
-                        part[k + (0 if stable[k] == flag else 1)] = a[k + (0 if stable[k] == flag else 1)]
+                    for k in edge:      # a piece ending at k reaches k + 1; one starting at k + 1 reaches back to k
+                        j = k + 1 if stable[k] == flag else k
+                        part[j] = a[j]
                     ax.plot(v, part, ls, color="tab:blue",
                             label=("stable" if flag else "unstable") + " periodic orbits")
             else:
@@ -146,7 +147,9 @@ class BifurcationResult:
         for k, f in enumerate(self.folds):
             ax.plot([f.parameter * 3.6], [f.amplitude * 1e3], "rs", ms=7, label="fold" if k == 0 else None)
         if self.nonlinear_critical_speed is not None:
-            ax.axvline(self.nonlinear_critical_speed * 3.6, color="grey", lw=0.8, ls=":")
+            ax.axvline(self.nonlinear_critical_speed * 3.6, color="grey", lw=0.8, ls=":",
+                       label=f"nonlinear critical speed {self.nonlinear_critical_speed * 3.6:.5g} km/h")
+        ax.ticklabel_format(axis="x", useOffset=False)
         ax.set_xlabel("speed (km/h)")
         ax.set_ylabel(f"peak of {self.coordinate} (mm)")
         ax.set_title(f"{self.model.name}" + (f" [{self.model.variant}]" if self.model.variant else ""), fontsize=10)
