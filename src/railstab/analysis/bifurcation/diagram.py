@@ -216,19 +216,43 @@ def _end_state(r) -> dict:
     return out
 
 
+#: Brute force: the runs added at a speed whose motion decays too slowly to tell in one run.
+MAX_EXTENSIONS = 5
+#: ... and the amplitude ratio over a run above which the motion has settled (an attractor).
+SETTLED = 0.98
+
+
 def _brute_force(result, model, name, vmin, vmax, step, disturbance, duration, on_point):
     from ..simulation import simulate
     from ..simulation.detect import hunting
 
     speeds = np.arange(vmax, vmin - 1e-9, -abs(step))
     data = {"method": "brute-force", "speed": [], "amplitude": [], "period": [], "stable": [], "max_floquet": []}
-    last, initial = None, {name: disturbance}
+    last, initial, extended = None, {name: disturbance}, []
     for v in speeds:
         r = simulate(model, float(v), duration, initial=initial, every=0.002)
         result.evaluations += 1
         if on_point is not None:
             on_point(None)
         h = hunting(r)
+        runs = 0
+        # before an attractor is followed, a run from the disturbance that decays within the
+        # detector's resolution: run on from its end until the amplitude settles (an attractor) or
+        # keeps falling (a decay to rest, the ghost of a fold's orbits), at most MAX_EXTENSIONS times
+        while last is None and h["detected"] and (h["growth_rate"] or 0.0) < 0 and runs < MAX_EXTENSIONS:
+            before = _amplitude(r, name)
+            r = simulate(model, float(v), duration, initial=_end_state(r), every=0.002)
+            result.evaluations += 1
+            runs += 1
+            h = hunting(r)
+            if _amplitude(r, name) < SETTLED * before:
+                continue
+            break
+        else:
+            if runs == MAX_EXTENSIONS and (h["growth_rate"] or 0.0) < 0:
+                h["detected"] = False       # still falling after the extensions: a decay, not hunting
+        if runs:
+            extended.append(float(v))
         if not h["detected"]:
             if last is not None:
                 break               # the hunting followed down from above has died: v1 is the last speed
@@ -250,6 +274,10 @@ def _brute_force(result, model, name, vmin, vmax, step, disturbance, duration, o
     else:
         result.notes.append(f"brute force: hunting from {data['speed'][0]:g} down to {last:g} m/s in steps of "
                             f"{abs(step):g} m/s ({duration:g} s a speed, each from the last one's end)")
+    if extended:
+        result.notes.append(f"brute force: at {', '.join(f'{v:g}' for v in extended)} m/s the motion decayed too slowly "
+                            f"to tell in {duration:g} s: run on (up to {MAX_EXTENSIONS} times) until its amplitude "
+                            f"settled or kept falling (by more than {100 * (1 - SETTLED):g} % a run: a decay)")
 
 
 def _ramp(result, model, name, vmin, vmax, rate, disturbance):
