@@ -300,3 +300,19 @@ def test_the_same_bogie_with_and_without_constraints_has_the_same_periodic_orbit
     assert split.parameter == pytest.approx(one.parameter, rel=1e-6)
     assert split.period == pytest.approx(one.period, rel=1e-6)
     assert split.max_floquet == pytest.approx(one.max_floquet, abs=2e-3)
+
+
+def test_the_flows_and_the_field_hold_the_rolling_speed_alike():
+    # the 18-100 can roll faster along the track with no force: the drive that holds its speed acts
+    # in the IDA flows (the DAE with the drive's multiplier) as in the field's right-hand side (the
+    # accelerations' saddle system with it): a flow equals the integral of the right-hand side
+    # (Radau), where taking the drift out at the period's end only was off by 8.5e-6 after 0.5 s
+    from scipy.integrate import solve_ivp
+
+    field_ = VehicleField(load_model("paper-18-100"), independent=["ws1.y"])
+    assert field_.held and field_.drive is not None
+    x0 = np.zeros(field_.size)
+    x0[field_.names.index("ws1.y")], x0[field_.names.index("ws2.y")] = 4e-3, -2e-3
+    end = field_.flow(x0, 0.5, 6.0)
+    ref = solve_ivp(lambda t, x: field_.rhs(x, 6.0), (0.0, 0.5), x0, method="Radau", rtol=1e-8, atol=1e-11).y[:, -1]
+    assert np.abs(end - ref).max() < 3e-6 * np.abs(ref).max()

@@ -36,9 +36,13 @@ def test_a_range_without_a_crossing_says_how_close_it_came(cli):
     at = [max(m.eigenvalue.real for m in modes("cooperrider", speed=v).physical) for v in (59.4, 60.0)]
     assert top["max_real"] == pytest.approx(at[1], rel=1e-6)
     assert top["trend"] == pytest.approx((at[1] - at[0]) / 0.6, rel=1e-3) and top["trend"] > 0
-    assert any("still rising" in n for n in res.notes)
+    assert any("still shrinking" in n for n in res.notes)
     code, text, _ = cli("critical-speed", "cooperrider", "--range", "10:60")
-    assert "still rising" in text and "margin shrinking" in text
+    assert "still shrinking" in text and "margin shrinking" in text
+    # a margin that grows with the speed gets no note, however lightly damped the least stable mode
+    # (the wheelsets' longitudinal and spin mode, 0.4 % at 20 m/s)
+    low = critical_speed("cooperrider", 1.0, 20.0)
+    assert low.margin_at_top["trend"] < 0 and low.margin_at_top["damping_ratio"] < 0.05 and low.notes == []
     doc = json.loads(cli("critical-speed", "cooperrider", "--range", "10:60", "--format", "json")[1])
     assert doc["margin_at_top"]["trend"] > 0 and doc["critical_speed"] is None
 

@@ -8,6 +8,7 @@ import json
 import math
 import shutil
 from html.parser import HTMLParser
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -180,3 +181,36 @@ def test_the_report_as_pdf(cli, tmp_path):
     assert data.startswith(b"%PDF") and len(data) > 50_000
     code, _, err = cli("report", "cooperrider", "--format", "pdf", "-o", tmp_path / "r.html")
     assert code == 2 and ".pdf" in err
+
+
+def test_a_hostile_model_name_cannot_break_the_page(cli, tmp_path):
+    # a name with "<!--<script", "</script>", quotes and & : escaped in the text, and as \\u escapes
+    # in the page's JSON, so the scripts still run and the JSON still parses
+    text = (Path(__file__).parents[1] / "src" / "railstab" / "models" / "wheelset.toml").read_text(encoding="utf-8")
+    hostile = 'B <!--<script> x </script> & "q" \\' + "'"
+    lines = [f"name = {json.dumps(hostile)}" if ln.startswith("name = ") and i < 15 else ln
+             for i, ln in enumerate(text.splitlines())]
+    model = tmp_path / "hostile.toml"
+    model.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    out = tmp_path / "hostile.html"
+    code, _, err = cli("report", model, "-o", out)
+    assert code == 0, err
+    page = out.read_text(encoding="utf-8")
+    data = page.split('id="railstab-data">', 1)[1].split("</script>", 1)[0]
+    assert json.loads(data)["model"] == hostile and "<!--" not in data
+    assert page.count("<script") == 3
+    chromium, sync_playwright = _browser()
+    errors = []
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=chromium, args=["--no-sandbox", "--disable-gpu",
+                                     "--disable-background-networking", "--no-first-run"])
+        try:
+            page_ = browser.new_page()
+            page_.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            page_.on("pageerror", lambda e: errors.append(str(e)))
+            page_.goto(out.as_uri())
+            assert page_.eval_on_selector_all("#mode-select option", "o => o.length") > 0
+            assert page_.inner_text("h1") == hostile
+        finally:
+            browser.close()
+    assert errors == []

@@ -597,12 +597,19 @@ def _cmd_report(args) -> int:
         bar(done[0], steps)
 
     pdf = args.format == "pdf"
+    given_output = args.output is not None
     if args.output is None:
         args.output = "report.pdf" if pdf else "report.html"
     if pdf and not args.output.lower().endswith(".pdf"):
         raise RequestError(f"--output: expected a .pdf file with --format pdf, got {args.output!r}")
     if args.format not in ("json", "pdf") and not args.output.lower().endswith((".html", ".htm")):
         raise RequestError(f"--output: expected an .html file, got {args.output!r}")
+    if args.format == "json" and given_output:
+        raise RequestError("--output is for the page (--format html or pdf): --format json prints the numbers")
+    if args.format != "json":
+        folder = os.path.dirname(os.path.abspath(args.output))
+        if not os.path.isdir(folder) or not os.access(folder, os.W_OK):
+            raise RequestError(f"--output: cannot write {args.output!r} (no such folder, or not writable)")
     if args.min_damping is not None:
         from .analysis.damping import parse_damping
 
@@ -709,7 +716,9 @@ def _cmd_critical(args) -> int:
     from .analysis.critical.solver import check_verify
 
     check_verify(args.verify, "--verify")
-    fail_below = _speed(args.fail_below) if args.fail_below is not None else None
+    from .units import parse_speed
+
+    fail_below = parse_speed(args.fail_below, "--fail-below") if args.fail_below is not None else None
     if fail_below is not None and not args.fail_on_unstable:
         raise RequestError("--fail-below is for --fail-on-unstable (give both)")
     threshold = _damping_arg(args.min_damping)
@@ -890,7 +899,8 @@ def _cmd_study(args) -> int:
         from .units import to_si
 
         evaluator = NonlinearCriticalSpeeds(lo, hi, method=args.method or "continuation", coordinate=args.coordinate,
-                                            max_amplitude=to_si(args.max_amplitude or "20 mm", "length"))
+                                            max_amplitude=to_si(args.max_amplitude or "20 mm", "length",
+                                                                key="--max-amplitude"))
     elif any(x is not None for x in nonlinear):
         raise RequestError("--method, --coordinate and --max-amplitude are for --quantity nonlinear-critical-speed")
     bar = ProgressBar("study")

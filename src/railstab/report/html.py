@@ -181,6 +181,12 @@ def build_report(model, speed=None, vmin: float = 1.0, vmax: float = 100.0, min_
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         v = resolve_speed(speed, model)
+        bif = None
+        if nonlinear is not None:       # the slowest and the likeliest to be refused: first
+            from ..analysis.bifurcation import bifurcation
+
+            bif = bifurcation(model, vmin, vmax, method=nonlinear)
+            tell("bifurcation")
         check = check_report(model, formulate(assemble(model), "nullspace"))
         modal = modes(model, speed=v)
         tell("modes")
@@ -200,12 +206,6 @@ def build_report(model, speed=None, vmin: float = 1.0, vmax: float = 100.0, min_
 
             lim = stiff_limit(model)
             tell("stiff limit")
-        bif = None
-        if nonlinear is not None:
-            from ..analysis.bifurcation import bifurcation
-
-            bif = bifurcation(model, vmin, vmax, method=nonlinear)
-            tell("bifurcation")
     for w in caught:
         text = str(w.message)
         if text not in notes:
@@ -572,7 +572,8 @@ def _page(report) -> str:
 
 
 def _json(doc) -> str:
-    """JSON safe inside a <script> element (no "</" sequence)."""
+    """JSON safe inside a <script> element: every <, > and & escaped as a JSON \\u escape (so no
+    "</script>" nor "<!--" can end or derail the element; JSON.parse reads them back)."""
     from .tables import to_json
 
-    return to_json(doc).replace("</", "<\\/")
+    return to_json(doc).replace("&", "\\u0026").replace("<", "\\u003c").replace(">", "\\u003e")

@@ -41,8 +41,7 @@ JSON_UNITS = {"speed": "m/s", "range": "m/s", "critical_speed": "m/s", "linear_c
               "frequency_hz": "Hz", "eigenvalue": "1/s ([Re p, Im p])", "margin": "1/s",
               "damping_ratio": "1 (zeta = -Re p/|p|; 0.05 is 5 %)", "threshold": "1 (a damping ratio)",
               "derivative": "1/s per m/s", "amplitude": "m", "period": "s", "duration": "s", "t": "s",
-              "stiffness": "N/m (rotations N*m/rad)", "damping": "N*s/m (rotations N*m*s/rad)",
-              "coordinates": "m (x, y, z), rad (rotations)"}
+              "stiffness": "N/m (rotations N*m/rad)", "damping": "N*s/m (rotations N*m*s/rad)"}
 
 #: The speed unit of the tables (``railstab … --units``): None prints m/s and km/h side by side.
 SPEED_UNIT: str | None = None
@@ -602,7 +601,9 @@ def study_table(st, output=None) -> str:
     nonlinear = st.quantity == "nonlinear_critical_speed"
     if critical:
         lo, hi = st.speed_range
-        what = f"{'nonlinear ' if nonlinear else ''}critical speed searched in {range_text(lo, hi)}"
+        what = (f"{'nonlinear ' if nonlinear else ''}critical speed searched in {range_text(lo, hi)}"
+                if st.quantity != "damping_limit_speed" else
+                f"speed below which every mode keeps the damping criterion, in {range_text(lo, hi)}")
     else:
         what = "least damping ratio of the oscillatory modes"
     lines = [f"{st.model_name}: {s['points']} points over {', '.join(st.names)}; {what}; {st.evaluated} computed"

@@ -398,6 +398,21 @@ class NonlinearCriticalSpeeds(Evaluator):
             if not (math.isfinite(value) and value > 0):
                 raise RequestError(f"{name}: expected a positive value, got {value!r}")
 
+    def check_model(self, base) -> None:
+        """Refuse an amplitude coordinate the base model does not have, or one that is not a displacement."""
+        from ..errors import RequestError
+        from ..model.checks import suggest
+
+        super().check_model(base)
+        if self.coordinate is None:
+            return
+        if self.coordinate not in base.coordinates:
+            raise RequestError(f"--coordinate: unknown coordinate {self.coordinate!r}"
+                               f"{suggest(self.coordinate, base.coordinates)}")
+        if self.coordinate.rsplit(".", 1)[1] not in ("x", "y", "z"):
+            raise RequestError(f"--coordinate {self.coordinate}: expected a displacement (x, y or z; the amplitude "
+                               "is a length)")
+
     def fingerprint(self) -> list:
         return ["nonlinear_critical_speed", self.vmin, self.vmax, self.method, self.coordinate, self.max_amplitude,
                 self.brute_step, self.disturbance, self.ramp_rate]

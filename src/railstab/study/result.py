@@ -97,7 +97,17 @@ class Study:
 
     @property
     def critical_speeds(self) -> np.ndarray:
-        """m/s; NaN where there is none (stable in range, unstable at the low end, error)."""
+        """m/s; NaN where there is none (stable in range, unstable at the low end, error).
+
+        Raises
+        ------
+        RequestError
+            For a study that computed another quantity (:attr:`values` has it).
+        """
+        if "critical_speed" not in self.columns.floats:
+            from ..errors import RequestError
+
+            raise RequestError(f"this study computed {self.quantity}, not the critical speed: .values holds it")
         return self.columns.floats["critical_speed"].copy()
 
     @property

@@ -79,9 +79,10 @@ class VehicleField:
       relative to that body's.
     * The rolling speed is held: where the vehicle can roll faster along the track with no force
       (every x rate and spin rate along the linear model's neutral direction w: a model with
-      longitudinal coordinates and spins), that drift is taken out of every state (along w, until
-      the first body's x rate is 0), as a drive holding the speed would; the linear neutral mode
-      would otherwise make the shooting equations singular.
+      longitudinal coordinates and spins), a drive holds the first body's x rate at 0 in every
+      flow and in :meth:`rhs` alike -- a force M w sigma on every body in proportion to its
+      inertia along w, sigma whatever keeps that rate (the integrators' ``drive``); the linear
+      neutral mode would otherwise make the shooting equations singular.
     * A model with constraints moves on the manifold g(q) = 0, G(q) q' = 0, which the shooting's
       perturbations must not leave.  Its states are given in *independent coordinates* q_i: the
       others, q_d, are those whose columns of G at the reference state are the best-conditioned
@@ -133,6 +134,8 @@ class VehicleField:
         #: The rolling held: (rate held at 0, direction w in q') -- where the vehicle can roll faster
         #: along the track without any force (the linear model's neutral mode of the x rates and spins).
         self.held = self._rolling(coords, free)
+        #: The drive holding the rolling speed in every flow: (the held rate, M w), or None.
+        self.drive = (self.held[0][0], self.dae.mass @ self.held[0][1]) if self.held else None
         #: Positions in q' of the rates in x (the independent ones but the held one).
         self.rates = np.array([k for k in free if k not in {j for j, _ in self.held}], dtype=int)
         r = self.kept.size
@@ -289,18 +292,16 @@ class VehicleField:
         import scipy.linalg as sla
 
         q, v, u = self.split(x)
-        if self.dependent.size:
+        if self.dependent.size or self.held:
             from ..simulation.solvers import Integrator
 
-            acc = Integrator(self.dae, p).accelerations(q, v, u)[0]
+            acc = Integrator(self.dae, p, drive=self.drive).accelerations(q, v, u)[0]
         else:
             acc = -sla.cho_solve(self._factor, self.dae.forces(q, v, p) + self.dae.internal_forces(q, u))
         rates = self.dae.internal_rates(q, u) if self.dae.s else np.zeros(0)
         moving = v.copy()               # the positions' rates in the chart: relative to the pinned ones'
         for k, t in self.symmetries:
             moving -= v[k] * t
-        for k, w in self.held:          # and the accelerations less the rolling's
-            acc = acc - acc[k] * w
         return np.concatenate([moving[self.kept], acc[self.rates], rates])
 
     def equilibrium(self, p) -> np.ndarray:
@@ -353,7 +354,8 @@ class VehicleField:
         def keep(i, t, q, v, u, lam):
             states[i] = self.state(q, v, u)
 
-        IDAIntegrator(self.dae, float(p), rtol=self.rtol, atol=self.atol).run(times, *self.split(np.asarray(x0)), keep)
+        IDAIntegrator(self.dae, float(p), rtol=self.rtol, atol=self.atol, drive=self.drive).run(
+            times, *self.split(np.asarray(x0)), keep)
         if outputs is None:
             return states[-1]
         pick = np.searchsorted(times, outputs)

@@ -198,8 +198,11 @@ SMALL_MARGIN = 0.05
 def margin_at_top(formulation, vmax: float) -> dict:
     """How close the motion came to losing stability at the top of a range searched without a
     crossing: max Re p of the physical eigenvalues at ``vmax`` (1/s), the damping ratio of that
-    eigenvalue, and the trend d(max Re p)/dV there (1/s per m/s, by a 1 % step below), with notes
-    when the margin is small (damping below :data:`SMALL_MARGIN`) or still shrinking."""
+    eigenvalue, and the trend d(max Re p)/dV there (1/s per m/s, by a 1 % step below), with a note
+    when the margin is still shrinking (the trend positive; "small" too when that mode's damping is
+    below :data:`SMALL_MARGIN`).  A margin that grows with the speed gets no note, however small:
+    the least stable mode is then often a lightly damped structural mode that the speed does not
+    destabilise (the wheelsets' longitudinal and spin modes of the bundled models)."""
     from ...linear.eigen import eigvals_stack
     from ...linear.stability import cluster_mask
 
@@ -215,13 +218,12 @@ def margin_at_top(formulation, vmax: float) -> dict:
     trend = float((re[1, k[1]] - re[0, k[0]]) / (speeds[1] - speeds[0]))
     zeta = float(-top.real / abs(top)) if abs(top) > 0 else float("nan")
     notes = []
-    if trend > 0:
-        notes.append(f"no crossing up to {vmax:.4g} m/s ({vmax * 3.6:.4g} km/h), but the largest Re p is still rising "
-                     f"there ({top.real:.3g} 1/s, d/dV {trend:.3g} 1/s per m/s; the least stable mode's damping "
-                     f"{100 * zeta:.3g} %): the critical speed may lie just above the range (a wider --range shows it)")
-    elif zeta < SMALL_MARGIN:
-        notes.append(f"no crossing up to {vmax:.4g} m/s, but the margin is small there: the least stable mode's "
-                     f"damping is {100 * zeta:.3g} % (max Re p {top.real:.3g} 1/s)")
+    if trend > 0:           # the margin shrinks at the top: the crossing may be just beyond
+        small = " and small" if zeta < SMALL_MARGIN else ""
+        notes.append(f"no crossing up to {vmax:.4g} m/s ({vmax * 3.6:.4g} km/h), but the margin is still shrinking{small} "
+                     f"there: the largest Re p is rising ({top.real:.3g} 1/s, d/dV {trend:.3g} 1/s per m/s; the least "
+                     f"stable mode's damping {100 * zeta:.3g} %): the critical speed may lie just above the range (a "
+                     "wider --range shows it)")
     return {"speed": float(vmax), "max_real": float(top.real), "eigenvalue": [float(top.real), float(top.imag)],
             "damping_ratio": zeta, "trend": trend, "notes": notes}
 

@@ -11,7 +11,11 @@ Contract of a :class:`Integrator` (as SciPy's ``integrate._ivp`` solvers have on
   reached (so that a long run can be written as it goes and stopped cleanly); it returns the
   number of steps;
 * the constraints g(q) = 0 hold at every output to the tolerance, and the constraint residual
-  is the caller's to measure.
+  is the caller's to measure;
+* with ``drive = (k, d)`` a drive holds the rate of coordinate k at its initial value: a
+  generalized force d sigma (d a direction in q, sigma algebraic) with the velocity condition
+  q_k' = const (the bifurcation analysis holds the rolling speed so: d = M w, a force on every
+  body proportional to its inertia along the rolling mode w).
 
 Methods (:data:`METHODS`):
 
@@ -52,8 +56,10 @@ class Integrator:
     name = ""
 
     def __init__(self, dae, speed, rtol: float = 1e-8, atol: float = 1e-10, max_step: float = 0.0,
-                 jacobian: str = "reference", distance=None):
+                 jacobian: str = "reference", distance=None, drive=None):
         self.dae = dae
+        #: (k, d): the drive holding q_k' (see the module), or None.
+        self.drive = None if drive is None else (int(drive[0]), np.asarray(drive[1], dtype=float))
         self.speed_at = speed if callable(speed) else (lambda t, _v=float(speed): _v)
         #: The distance run at time t, m (where the wheelsets meet a track irregularity).
         self.distance_at = distance if distance is not None else (lambda t: 0.0)
@@ -63,8 +69,16 @@ class Integrator:
         """q'' and lambda from the saddle system at (q, v, u) and time t (with Baumgarte's terms)."""
         dae = self.dae
         rhs = -(dae.forces(q, v, self.speed_at(t), self.distance_at(t)) + dae.internal_forces(q, u))
-        if not dae.m:
+        if not dae.m and self.drive is None:
             return sla.solve(dae.mass, rhs, assume_a="pos"), np.zeros(0)
+        if not dae.m:           # the drive alone: [M d; e_k 0] [q''; sigma] = [rhs; 0]
+            k, d = self.drive
+            n = dae.n
+            saddle = np.zeros((n + 1, n + 1))
+            saddle[:n, :n], saddle[:n, n], saddle[n, k] = dae.mass, d, 1.0
+            sol = np.linalg.solve(saddle, np.concatenate([rhs, [0.0]]))
+            self.drive_force = float(sol[n])
+            return sol[:n], np.zeros(0)
         g_mat = dae.constraint_jacobian(q)
         h = 1e-6
         scale = max(np.abs(v).max(initial=0.0), 1e-300)
@@ -75,10 +89,19 @@ class Integrator:
         if baumgarte:
             target = target - 2 * baumgarte * (g_mat @ v) - baumgarte ** 2 * dae.constraints(q)
         n, m = dae.n, dae.m
-        saddle = np.zeros((n + m, n + m))
-        saddle[:n, :n], saddle[:n, n:], saddle[n:, :n] = dae.mass, g_mat.T, g_mat
-        sol = np.linalg.solve(saddle, np.concatenate([rhs, target]))
-        return sol[:n], sol[n:]
+        extra = 0 if self.drive is None else 1
+        saddle = np.zeros((n + m + extra, n + m + extra))
+        saddle[:n, :n], saddle[:n, n:n + m], saddle[n:n + m, :n] = dae.mass, g_mat.T, g_mat
+        b = np.concatenate([rhs, target])
+        if extra:
+            k, d = self.drive
+            saddle[:n, n + m], saddle[n + m, k] = d, 1.0
+            b = np.concatenate([b, [0.0]])
+        sol = np.linalg.solve(saddle, b)
+        if extra:
+            #: sigma of the drive at the last call (N, per unit of d).
+            self.drive_force = float(sol[n + m])
+        return sol[:n], sol[n:n + m]
 
     def run(self, times, q0, v0, u0, on_output) -> int:
         raise NotImplementedError
@@ -99,13 +122,21 @@ class IDAIntegrator(Integrator):
         n, s, m = dae.n, dae.s, dae.m
         iq, iv, iu = slice(0, n), slice(n, 2 * n), slice(2 * n, 2 * n + s)
         il, im = slice(2 * n + s, 2 * n + s + m), slice(2 * n + s + m, 2 * n + s + 2 * m)
-        size = 2 * n + s + 2 * m
+        driven = self.drive is not None
+        size = 2 * n + s + 2 * m + driven
         mass = dae.mass
+        if driven:              # sigma, the drive's force, last; q_k' held at its initial value
+            isig = size - 1
+            k_drive, d_drive = self.drive
+            v_drive = float(v0[k_drive])
 
         def residual(t, y, yp, res):
             q, v, u, lam, mu = y[iq], y[iv], y[iu], y[il], y[im]
             force, g, g_mat = dae.evaluate(q, v, u, speed_at(t), distance_at(t))
             res[iv] = mass @ yp[iv] + force
+            if driven:
+                res[iv] += d_drive * y[isig]
+                res[isig] = v[k_drive] - v_drive
             if m:
                 res[iq] = yp[iq] - v + g_mat.T @ mu
                 res[iv] += g_mat.T @ lam
@@ -139,6 +170,9 @@ class IDAIntegrator(Integrator):
                     jj[iv, iu] = -internal.coupling()
                     jj[iu, iq] = -internal.rates()
                     jj[iu, iu] = np.diag(internal.decay() + cj)
+                if driven:
+                    jj[iv, isig] = d_drive
+                    jj[isig, n + k_drive] = 1.0
             options["jacfn"] = jac
         elif self.jacobian != "fd":
             raise RequestError(f"--jacobian: expected reference or fd, got {self.jacobian!r}")
@@ -147,6 +181,8 @@ class IDAIntegrator(Integrator):
         y0[iq], y0[iv], y0[iu] = q0, v0, u0
         acc, lam0 = self.accelerations(q0, v0, u0, t=float(times[0]))
         y0[il] = lam0
+        if driven:
+            y0[isig] = self.drive_force
         yp0[iq], yp0[iv] = v0, acc
         if s:
             yp0[iu] = dae.internal_rates(q0, u0)
