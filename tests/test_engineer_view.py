@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from railstab import load_model, modes
+from railstab import modes
 
 
 def test_units_km_h_in_the_tables_and_a_units_object_in_the_json(cli):
