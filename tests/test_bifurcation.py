@@ -316,3 +316,28 @@ def test_the_flows_and_the_field_hold_the_rolling_speed_alike():
     end = field_.flow(x0, 0.5, 6.0)
     ref = solve_ivp(lambda t, x: field_.rhs(x, 6.0), (0.0, 0.5), x0, method="Radau", rtol=1e-8, atol=1e-11).y[:, -1]
     assert np.abs(end - ref).max() < 3e-6 * np.abs(ref).max()
+
+
+def test_deflating_the_trivial_multiplier_resolves_a_fold_multiplier_near_one():
+    # M = S J S^-1 with the trivial multiplier 1 and a fold's 1 + 3e-4 in a near-Jordan pair, and
+    # errors of 1e-6 (a finite-difference monodromy): the fold's multiplier, known by construction,
+    # from M's eigenvalues is off by about sqrt(1e-6); deflated with the exact flow direction it is
+    # off by about 1e-6, and it decides the stability (outside the circle) every time
+    from railstab.analysis.bifurcation.periodic import nontrivial_multipliers
+
+    rng = np.random.default_rng(0)
+    n, delta, eps = 8, 3e-4, 1e-6
+    jordan = np.diag(np.r_[1.0, 1.0 + delta, rng.uniform(0.2, 0.8, n - 2)])
+    jordan[0, 1] = 1.0
+    s = rng.standard_normal((n, n))
+    mono = s @ jordan @ np.linalg.inv(s)
+    plain, deflated = [], []
+    for _ in range(100):
+        noisy = mono + eps * np.abs(mono).max() * rng.standard_normal((n, n))
+        w = np.linalg.eigvals(noisy)
+        w = np.delete(w, int(np.argmin(np.abs(w - 1.0))))
+        plain.append(np.abs(w - (1 + delta)).min())
+        others = nontrivial_multipliers(noisy, s[:, 0], np.ones(n))
+        deflated.append(np.abs(others - (1 + delta)).min())
+        assert np.abs(others).max() > 1.0
+    assert np.median(plain) > 1e-3 and np.median(deflated) < 5e-5

@@ -63,6 +63,8 @@ class Branch:
         Located by linear interpolation of the crossing multiplier's modulus; ``{"kind", "speed",
         "amplitude"}`` each."""
         def nontrivial(o):
+            if o.others.size:
+                return o.others
             m = o.multipliers
             return np.delete(m, int(np.argmin(np.abs(m - 1.0)))) if m.size else m
 

@@ -40,7 +40,7 @@ class PeriodicOrbit:
     trivial : float
         The multiplier nearest 1 (the flow along the orbit): how near 1 it is measures the orbit's accuracy.
     max_floquet : float
-        The largest modulus of the others.
+        The largest modulus of the others (:attr:`others`).
     stable : bool
         All the others inside the unit circle.
     residual : float
@@ -56,6 +56,8 @@ class PeriodicOrbit:
     max_floquet: float = float("nan")
     stable: bool = False
     residual: float = float("nan")
+    #: The multipliers but the trivial one (deflated: :func:`nontrivial_multipliers`), by decreasing modulus.
+    others: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=complex))
 
     def __repr__(self) -> str:
         return (f"PeriodicOrbit(p={self.parameter:.6g}, T={self.period:.6g}, amplitude={self.amplitude:.4g}, "
@@ -95,14 +97,37 @@ def describe_orbit(field_, x0, period, p, amplitude_index, scale, samples: int =
     mults = np.linalg.eigvals(mono)
     mults = mults[np.argsort(-np.abs(mults))]
     k = int(np.argmin(np.abs(mults - 1.0)))
-    others = np.delete(mults, k)
+    others = nontrivial_multipliers(mono, field_.rhs(np.asarray(x0, dtype=float), p), scale)
     top, states = _peak(field_, x0, period, p, amplitude_index, samples)
     end = states[-1]
     size = np.abs(states).max(axis=0)
     residual = float(np.max(np.abs(end - x0) / np.maximum(size, scale)))
     worst = float(np.abs(others).max(initial=0.0))
     return PeriodicOrbit(np.array(x0, dtype=float), float(period), float(p), top,
-                         mults, float(abs(mults[k] - 1.0)), worst, bool(worst < 1.0), residual)
+                         mults, float(abs(mults[k] - 1.0)), worst, bool(worst < 1.0), residual, others)
+
+
+def nontrivial_multipliers(mono, flow_direction, scale) -> np.ndarray:
+    """The Floquet multipliers but the trivial one, by Wielandt's deflation of the flow direction.
+
+    The trivial multiplier's eigenvector is known exactly: the field at x0, f = F(x0) (M f = f).
+    M_d = M - (M f) r^T with r^T f = 1 has the multipliers of M with that 1 replaced by 0, so the
+    others are the eigenvalues of M_d but the one nearest 0.  Near a fold the trivial multiplier
+    and the fold's make a near-Jordan pair, whose eigenvalues the errors of a finite-difference M
+    perturb by the square root of those errors (1e-3 of 1e-6); deflated, the fold's multiplier is
+    simple again and moves by the errors themselves (tested on a synthetic pair: 4e-3 -> 1.5e-5).
+    The deflation is done in the states scaled by ``scale``, where M's entries are comparable.
+    """
+    sc = np.asarray(scale, dtype=float)
+    m_s = (mono / sc[:, None]) * sc[None, :]           # D^-1 M D, D = diag(scale): M on x / scale
+    f = np.asarray(flow_direction, dtype=float) / sc
+    if not np.any(f):
+        w = np.linalg.eigvals(mono)
+        return np.delete(w, int(np.argmin(np.abs(w - 1.0))))
+    deflated = m_s - np.outer(m_s @ f, f / (f @ f))
+    w = np.linalg.eigvals(deflated)
+    w = np.delete(w, int(np.argmin(np.abs(w))))
+    return w[np.argsort(-np.abs(w))]
 
 
 def _peak(field_, x0, period, p, k, samples):
