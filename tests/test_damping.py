@@ -37,7 +37,7 @@ def test_the_damping_criterion_speed_is_where_a_mode_falls_below_it_in_a_second_
 def test_the_modes_below_the_threshold_at_the_low_end_are_named_and_the_status_says_so():
     res = damping_limit(load_model("cooperrider"), 1.0, 100.0, "5%")
     assert res.status == "below-at-low-end" and res.below_at_low_end
-    assert all(z < 0.05 for _, z in res.below_at_low_end) and "not met at 1 m/s" in res.summary()
+    assert all(z < 0.05 for _, z in res.below_at_low_end) and "already below 5 % at 1 m/s" in res.summary()
     # the wheelset in lateral and yaw only (no longitudinal mode): every mode keeps 5 % up to 20 m/s,
     # and from 1 m/s, all are counted: the status is ok where one falls below
     from railstab import model_from_dict

@@ -31,3 +31,15 @@ def test_the_first_steps_run(tmp_path, monkeypatch, capsys):
     out = capsys.readouterr().out
     assert "UNSTABLE" in out and "331.7 km/h" in out and "454.9 km/h" in out
     assert (tmp_path / "first-steps-report.html").stat().st_size > 100_000
+
+
+def test_the_readmes_python_snippet_runs(tmp_path, monkeypatch):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    readme = (Path(__file__).parents[1] / "README.md").read_text(encoding="utf-8")
+    snippet = readme.split("## From Python", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    monkeypatch.chdir(tmp_path)
+    for _ in range(2):                                  # twice: the second run meets the first's files
+        exec(compile(snippet, "README.md", "exec"), {"__name__": "__main__"})
+    assert (tmp_path / "grid.csv").is_file() and (tmp_path / "cooperrider.html").is_file()

@@ -742,6 +742,10 @@ def _cmd_critical(args) -> int:
     if args.fail_on_unstable:
         lost = res.status == "unstable-at-low-end" or res.critical is not None
         if lost and (fail_below is None or res.status == "unstable-at-low-end" or res.critical.speed < fail_below):
+            what = ("unstable at the low end of the range" if res.status == "unstable-at-low-end" else
+                    f"the critical speed {res.critical.speed:.6g} m/s ({res.critical.speed * 3.6:.6g} km/h) is in the "
+                    "range" + ("" if fail_below is None else f", below {fail_below:.6g} m/s ({fail_below * 3.6:.6g} km/h)"))
+            print(f"railstab: --fail-on-unstable: {what}: exit status {EXIT_UNSTABLE}", file=sys.stderr)
             return EXIT_UNSTABLE
     return EXIT_OK
 
@@ -980,6 +984,8 @@ def _cmd_modes(args) -> int:
     if args.plot:
         _plot(result, args.plot)
     if args.fail_on_unstable and result.verdict == "unstable":
+        print(f"railstab: --fail-on-unstable: unstable at {result.speed:.6g} m/s: exit status {EXIT_UNSTABLE}",
+              file=sys.stderr)
         return EXIT_UNSTABLE
     return EXIT_OK
 

@@ -113,21 +113,25 @@ class DampingLimit:
                 "below_at_low_end": [{"label": lab, "damping_ratio": z} for lab, z in self.below_at_low_end or []]}
 
     def summary(self) -> str:
+        """The criterion's result in one sentence, its speed first."""
         pct = f"{100 * self.threshold:g} %"
+        v1, v2 = self.speed_range
         low = self.below_at_low_end or []
-        v1 = self.speed_range[0]
-        if low:
-            text = (f"damping {pct}: not met at {v1:.4g} m/s already, by {len(low)} mode{'s' if len(low) > 1 else ''}: "
-                    + ", ".join(f"{lab} ({100 * z:.3g} %)" for lab, z in low) + "; of the others, ")
-        else:
-            text = f"damping {pct}: "
         if self.speed is not None:
-            text += (f"{'' if low else 'every mode keeps it '}below {self.speed:.6g} m/s ({self.speed * 3.6:.6g} km/h)"
-                     f"{', where' if not low else ': there'} {self.label} ({self.frequency_hz:.4g} Hz) falls below it")
+            text = (f"damping {pct}: every mode {'counted ' if low else ''}keeps it below {self.speed * 3.6:.5g} km/h "
+                    f"({self.speed:.5g} m/s), where {self.label} ({self.frequency_hz:.4g} Hz) falls below it")
         else:
-            text += f"none falls below it in {v1:.4g}-{self.speed_range[1]:.4g} m/s"
+            text = f"damping {pct}: no mode {'counted ' if low else ''}falls below it in {v1:.4g}-{v2:.4g} m/s"
             if math.isfinite(self.least_damping):
                 text += f" (least {100 * self.least_damping:.3g} % at {self.least_damping_speed:.4g} m/s)"
+        if low:
+            groups: dict = {}
+            for lab, z in low:
+                groups.setdefault(lab, []).append(z)
+            parts = [f"{len(zs)} × {lab} ({100 * min(zs):.3g} %)" if len(zs) > 1 else f"{lab} ({100 * zs[0]:.3g} %)"
+                     for lab, zs in groups.items()]
+            text += (f". Not counted, as already below {pct} at {v1:.4g} m/s (so the criterion is not met there): "
+                     + "; ".join(parts))
         return text
 
 

@@ -254,7 +254,7 @@ class Sweep:
         ax.set_title(m.name + (f" [{m.variant}]" if m.variant else ""), fontsize=10)
         return ax
 
-    def plot(self, fig=None, modes=None, min_damping=None):
+    def plot(self, fig=None, modes=None, min_damping=None, operating_speed=None):
         """The root locus (Im against Re, coloured by speed, each mode labelled, critical points marked),
         damping ratio against speed and frequency against speed.
 
@@ -266,6 +266,8 @@ class Sweep:
         min_damping : DampingLimit, optional
             A damping criterion (:func:`railstab.analysis.damping.damping_limit`): its
             threshold drawn on the damping plot, and the speed where a mode falls below it.
+        operating_speed : float, optional
+            m/s: marked on the plots against speed (only when given).
 
         Returns
         -------
@@ -304,9 +306,13 @@ class Sweep:
             col, what = ("C3", "loss of stability") if lost else ("C2", "re-stabilisation")
             ax_rl.plot([0.0], [c["eigenvalue"][1]], "*", color=col, ms=14, zorder=5,
                        label=None if what in marked else what)
-            ax_z.axvline(c["speed"] * 3.6, color=col, lw=0.8, ls="--")
+            ax_z.axvline(c["speed"] * 3.6, color=col, lw=0.8, ls="--", label=None if what in marked else what)
             ax_f.axvline(c["speed"] * 3.6, color=col, lw=0.8, ls="--")
             marked.add(what)
+        if operating_speed is not None:
+            for a in (ax_z, ax_f):
+                a.axvline(operating_speed * 3.6, color="k", lw=0.9, ls=":",
+                          label=f"operating speed {operating_speed * 3.6:.4g} km/h" if a is ax_z else None)
         if marked:
             ax_rl.legend(fontsize=7, loc="lower left")
         ax_rl.axvline(0.0, color="k", lw=0.8)
@@ -320,7 +326,8 @@ class Sweep:
             ax_z.axhline(min_damping.threshold, color="tab:orange", lw=1.2, ls=":",
                          label=f"criterion {100 * min_damping.threshold:g} %")
             if min_damping.speed is not None:
-                ax_z.axvline(min_damping.speed * 3.6, color="tab:orange", lw=1.0, ls=":")
+                ax_z.axvline(min_damping.speed * 3.6, color="tab:orange", lw=1.0, ls=":",
+                             label=f"a mode falls below it: {min_damping.speed * 3.6:.4g} km/h")
         ax_z.set_ylabel("damping ratio ζ (1)")
         # the legend below the figure, where it hides no data
         handles, names = ax_z.get_legend_handles_labels()

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..version import __version__
 from .layout import vehicle_layout
 
 __all__ = ["Report", "build_report"]
@@ -69,6 +70,8 @@ class Report:
     limit: object = None
     bifurcation: object = None
     notes: list = field(default_factory=list)
+    #: When the report was computed (local time, ISO 8601 to the second).
+    written: str = ""
 
     def __repr__(self) -> str:
         return (f"Report({self.model.name!r}, V={self.speed:.4g} m/s, range={self.speed_range[0]:.4g}-"
@@ -210,7 +213,10 @@ def build_report(model, speed=None, vmin: float = 1.0, vmax: float = 100.0, min_
         text = str(w.message)
         if text not in notes:
             notes.append(text)
-    return Report(model, float(v), (float(vmin), float(vmax)), modal, crit, sw, check, damping, lim, bif, notes)
+    from datetime import datetime
+
+    return Report(model, float(v), (float(vmin), float(vmax)), modal, crit, sw, check, damping, lim, bif, notes,
+                  datetime.now().astimezone().isoformat(timespec="seconds"))
 
 
 # --------------------------------------------------------------------------------------------- page
@@ -227,6 +233,7 @@ th{background:#f3f5f7}td.num{text-align:right;font-variant-numeric:tabular-nums;
 .note{color:#57606a;font-size:.9em}figure{margin:1em 0}figure svg{max-width:100%;height:auto}
 #mode-view{border:1px solid #d0d7de;border-radius:6px;background:#fbfcfd}
 nav a{margin-right:1em}code{background:#f3f5f7;padding:0 .25em;border-radius:3px}
+.wide{overflow-x:auto;max-width:100%}
 """
 
 _SCRIPT = r"""
@@ -341,6 +348,20 @@ def _eigen_rows(modal):
     return out
 
 
+def critical_mode(report):
+    """The mode at the operating speed that the critical speed's crossing mode is (the largest MAC
+    with its shape among the oscillatory physical modes), or None without a crossing."""
+    from ..linear.stability import mac
+
+    c = report.critical.critical
+    if c is None or c.shape is None:
+        return None
+    cands = [m for m in report.modal.physical if m.eigenvalue.imag > 0]
+    if not cands:
+        return None
+    return max(cands, key=lambda m: mac(m.shape, c.shape))
+
+
 def _view_data(report) -> dict:
     """The top view's bodies and every physical mode's motion of x, y, yaw (real, imaginary parts)."""
     model, modal = report.model, report.modal
@@ -365,9 +386,9 @@ def _view_data(report) -> dict:
         hz = f"{m.frequency_hz:.4g} Hz" if m.eigenvalue.imag else "real root"
         modes.append({"index": m.index, "title": f"j = {m.index}: {hz}, damping {100 * m.damping_ratio:.2f} %, "
                                                  f"{m.label}", "motion": motion, "scale": scale})
-    worst = modal.least_stable
+    first = critical_mode(report) or modal.least_stable
     return {"bodies": [b.to_dict() for b in bodies], "modes": modes, "seconds_per_cycle": 2.0,
-            "initial": None if worst is None else (worst.index if worst.eigenvalue.imag >= 0 else worst.index - 1)}
+            "initial": None if first is None else (first.index if first.eigenvalue.imag >= 0 else first.index - 1)}
 
 
 def _view_box(bodies) -> str:
@@ -383,26 +404,41 @@ def _figures(report) -> dict:
 
     matplotlib.use("Agg", force=False)
     out = {}
-    out["sweep"] = _svg(report.sweep.plot(min_damping=report.damping))
+    out["sweep"] = _svg(report.sweep.plot(min_damping=report.damping, operating_speed=report.speed))
     if report.bifurcation is not None and report.bifurcation.branches:
         out["bifurcation"] = _svg(report.bifurcation.plot())
     return out
+
+
+def _source_text(model) -> str:
+    """The model file's text ("" for a model built in Python)."""
+    from ..errors import RailstabError
+    from ..model.files import read_source_text
+
+    src = (getattr(model, "source", "") or "").removesuffix(" (bundled)")
+    try:
+        return read_source_text(src)[0] if src else ""
+    except RailstabError:
+        return ""
+
+
+def _file_header(model) -> str:
+    """The comment lines at the top of the model file (its own account of its sources)."""
+    lines = []
+    for line in _source_text(model).splitlines():
+        if not line.startswith("#"):
+            break
+        lines.append(line[1:].strip())
+    return "\n".join(lines).strip()
 
 
 def _parameters(model) -> list:
     """(name, value as written, comment) of the file's [parameters], from its text."""
     import re
 
-    from ..errors import RailstabError
-    from ..model.files import read_source_text
-
     raw = dict(getattr(model, "raw", {}) or {}).get("parameters", {}) or {}
     comments = {}
-    src = (getattr(model, "source", "") or "").removesuffix(" (bundled)")
-    try:
-        text = read_source_text(src)[0] if src else ""
-    except RailstabError:           # a model built in Python: no file, no comments
-        text = ""
+    text = _source_text(model)
     section = None
     for line in text.splitlines():
         s = line.strip()
@@ -428,9 +464,11 @@ def _page(report) -> str:
     parts = [f"<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>{_e(title)} — railstab report</title>",
              f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\"><style>{_STYLE}</style></head><body>",
              f"<h1>{_e(title)}</h1>",
-             f"<p class=\"note\">railstab report of <code>{_e(model.source or model.name)}</code>; "
-             f"operating speed {v:.4g} m/s ({v * 3.6:.4g} km/h); speed range {lo:.4g}–{hi:.4g} m/s "
-             f"({lo * 3.6:.4g}–{hi * 3.6:.4g} km/h).</p>",
+             f"<p class=\"note\">railstab {_e(__version__)} report of <code>{_e(model.source or model.name)}</code>"
+             f"{', --set ' + _e(', '.join(f'{k}={val}' for k, val in model.overrides)) if model.overrides else ''}; "
+             f"written {_e(report.written)}; operating speed {v:.4g} m/s ({v * 3.6:.4g} km/h); speed range "
+             f"{lo:.4g}–{hi:.4g} m/s ({lo * 3.6:.4g}–{hi * 3.6:.4g} km/h); eigenvalues by the {_e(modal.method)} "
+             f"formulation, the critical speed by the {_e(crit.method)} one to a relative {crit.tol:g}.</p>",
              "<nav><a href=\"#summary\">Summary</a><a href=\"#model\">Model</a><a href=\"#eigenvalues\">Eigenvalues</a>"
              "<a href=\"#shapes\">Mode shapes</a><a href=\"#speed\">Against speed</a>"
              + ("<a href=\"#limit\">Stiff limit</a>" if report.limit is not None else "")
@@ -450,6 +488,10 @@ def _page(report) -> str:
         c = crit.critical
         items.append(f"<b>critical speed {c.speed:.6g} m/s ({c.speed * 3.6:.6g} km/h)</b>: {_e(c.label)}, "
                      f"{c.kind} at {c.frequency_hz:.4g} Hz")
+        cm = critical_mode(report)
+        if cm is not None:
+            items.append(f"that mode at {v * 3.6:.4g} km/h: j = {cm.index}, {cm.frequency_hz:.4g} Hz, damping "
+                         f"{100 * cm.damping_ratio:.2f} % (shown first below)")
     elif crit.status == "unstable-at-low-end":
         items.append(f"already unstable at the low end of the range ({lo:.4g} m/s)")
     else:
@@ -466,6 +508,10 @@ def _page(report) -> str:
     parts.append("<ul>" + "".join(f"<li>{x}</li>" for x in items) + "</ul>")
     # ---- model
     parts.append("<h2 id=\"model\">Model</h2>")
+    header = _file_header(model)
+    if header:
+        parts.append(f"<details open><summary>The model file's own notes</summary><pre class=\"note\">{_e(header)}"
+                     "</pre></details>")
     cons = chk["constraints"]
     parts.append(f"<p>{len(chk['coordinates'])} coordinates, {cons['rows']} constraint rows (rank {cons['rank']}); "
                  f"{chk['states']['nullspace']} states in the null-space formulation, "
@@ -484,7 +530,7 @@ def _page(report) -> str:
     parts.append("<h3>Bodies</h3>" + _table(("name", "label", "kind", "coordinates", "mass and inertia"), rows,
                                             table_id="bodies"))
     rows = [[w["name"], (f"{w['f11']:.4g}", w["f11"]), (f"{w['f22']:.4g}", w["f22"]), (f"{w['conicity']:.4g}", w["conicity"]),
-             (f"{w['rolling_radius']:.4g}", w["rolling_radius"]), w["creep"], w.get("conicity_origin", "")]
+             (f"{w['rolling_radius']:.4g}", w["rolling_radius"]), w["creep"], w.get("conicity_origin") or "as given in the file"]
             for w in chk["wheelsets"]]
     if rows:
         parts.append("<h3>Wheelsets: contact and creep</h3>" + _table(
@@ -510,7 +556,7 @@ def _page(report) -> str:
                      _table(("name", "value", "source or comment in the file"), params, table_id="parameters"))
     # ---- eigenvalues
     parts.append(f"<h2 id=\"eigenvalues\">Eigenvalues at {v:.4g} m/s ({v * 3.6:.4g} km/h)</h2>")
-    parts.append("<p class=\"note\">Table 2 form. p = Re p ± i Im p (1/s); damped frequency |Im p|/2π and "
+    parts.append("<p class=\"note\">In the form of Table 2 of Reidemeister &amp; Levytska (2018). p = Re p ± i Im p (1/s); damped frequency |Im p|/2π and "
                  "undamped natural frequency |p|/2π (Hz); damping ratio ζ = −Re p/|p| and in %. A real root "
                  "is aperiodic (no frequency). Zero and spurious eigenvalues (constant processes and "
                  "constraint violations) do not decide stability.</p>")
@@ -528,14 +574,16 @@ def _page(report) -> str:
                  "<span id=\"mode-info\" class=\"note\"></span>")
     parts.append(f"<svg id=\"mode-view\" xmlns=\"http://www.w3.org/2000/svg\" viewBox=\"{_view_box(view['bodies'])}\" "
                  "width=\"900\" height=\"420\" preserveAspectRatio=\"xMidYMid meet\"></svg>")
-    parts.append("<h3>Table 3 form</h3><p class=\"note\">|γ| and arg γ (rad) per coordinate, the largest "
-                 "component 1 at argument 0; blank below 0.005; x, y in m, rotations in rad.</p>")
+    parts.append("<h3>Mode shapes as numbers</h3><p class=\"note\">In the form of Table 3 of the paper: |γ| and "
+                 "arg γ (rad) per coordinate, the largest component 1 at argument 0; blank below 0.005; x, y in m, "
+                 "rotations in rad.</p>")
     head = ["coordinate"]
     for m in chosen:
         head += [f"j={m.index} |γ|", "arg γ"]
     from .tables import table3_rows
 
-    parts.append(_table(head, table3_rows(modal, chosen), numeric=tuple(range(1, len(head))), table_id="shape-table"))
+    parts.append("<div class=\"wide\">" + _table(head, table3_rows(modal, chosen), numeric=tuple(range(1, len(head))),
+                                                 table_id="shape-table") + "</div>")
     # ---- against speed
     parts.append(f"<h2 id=\"speed\">Against speed ({lo * 3.6:.4g}–{hi * 3.6:.4g} km/h)</h2>")
     rows = [[(f"{x.speed:.7g}", x.speed), (f"{x.speed * 3.6:.7g}", x.speed * 3.6), x.direction, x.kind,
@@ -549,7 +597,8 @@ def _page(report) -> str:
         parts.append(f"<p class=\"note\">note: {_e(n)}</p>")
     parts.append(f"<figure id=\"figure-sweep\">{figs['sweep']}<figcaption class=\"note\">Root locus (coloured by "
                  "speed, critical points starred), damping ratio and damped frequency against speed of the modes "
-                 "whose damping falls below 0.5 somewhere.</figcaption></figure>")
+                 "whose damping ratio falls below 0.5 (50 %) somewhere; dashed lines: the crossings, dotted: the "
+                 "damping criterion and the operating speed.</figcaption></figure>")
     if report.damping is not None:
         parts.append(f"<p id=\"damping-criterion\">{_e(report.damping.summary())}</p>")
     # ---- optional

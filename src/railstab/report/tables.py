@@ -614,8 +614,12 @@ def study_table(st, output=None) -> str:
     c = s[st.quantity]
     factor, unit = ((1.0, "m/s") if SPEED_UNIT == "m/s" else (3.6, "km/h")) if critical else (100.0, "%")
     if c["min"] is not None:
+        counted = int(np.isfinite(st.values).sum())
+        left = s["points"] - counted
         lines.append(f"{st.quantity.replace('_', ' ') if critical else 'least damping ratio'} ({unit}): " + ", ".join(
-            f"{k} {v * factor:.2f}" for k, v in c.items() if v is not None))
+            f"{k} {v * factor:.2f}" for k, v in c.items() if v is not None)
+            + (f" (over the {counted} points with a value; the {left} others, by their status above, are not in "
+               "these figures)" if left else ""))
     if st.indices:
         lines.append("")
         rows = [(n, f"{st.indices['first_order'][n]:.3f}", f"{st.indices['total'][n]:.3f}") for n in st.names]
@@ -762,6 +766,8 @@ def simulation_table(result, summary: dict) -> str:
               _table(("coordinate", "amplitude", "unit"), rows, ["<", ">", "<"])]
     if summary.get("output"):
         lines.append(f"time history: {summary['output']}")
+    for note in summary.get("notes", []):
+        lines.append(f"note: {note}")
     return "\n".join(lines)
 
 

@@ -84,7 +84,8 @@ class _Output:
         if present and not resume:
             if not overwrite:
                 raise RequestError(f"--output {final} already holds results of a study: --resume continues it, "
-                                   "--overwrite replaces it (nothing was changed)")
+                                   "--overwrite replaces it (resume=True, overwrite=True from Python; nothing was "
+                                   "changed)")
             for f in present:
                 f.unlink()
             present = []

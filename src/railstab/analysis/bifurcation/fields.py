@@ -210,23 +210,9 @@ class VehicleField:
         return [(pivot, w / w[pivot])]
 
     def nonlinearities(self) -> list[str]:
-        """What makes the forces nonlinear beyond the finite rotations (a name each): creep
-        saturation, flanges, contact tables and constraints, the nonlinear suspension elements."""
-        from ...mechanics.contact.wheelrail import FlangeContact, LinearCreep, RigidContact, WheelRailContact
-        from ...mechanics.laws import NonlinearSuspension
-
-        out = []
-        for law in self.dae.system.laws:
-            if isinstance(law, WheelRailContact) and (type(law.law) is not LinearCreep or law.table is not None):
-                out.append(f"{law.wheelset.name}: " + ("its contact table" if type(law.law) is LinearCreep
-                                                       else type(law.law).__name__))
-            elif isinstance(law, FlangeContact):
-                out.append(f"{law.wheelset.name}: its flanges")
-            elif isinstance(law, RigidContact):
-                out.append(f"{law.wheelset.name}: its contact geometry")
-            elif isinstance(law, NonlinearSuspension):
-                out.append(f"{law.connection.name}: its nonlinear elements")
-        return out
+        """What makes the forces nonlinear beyond the finite rotations
+        (:meth:`~railstab.analysis.simulation.system.VehicleDAE.nonlinearities`)."""
+        return self.dae.nonlinearities()
 
     def _smoothness(self):
         from ...mechanics.contact.wheelrail import Polach, ShenHedrickElkins

@@ -166,10 +166,24 @@ def simulate(model, speed, duration: float, initial=None, every: float = 0.01, s
     out.dae = dae
     out.distance_at = distance_at
     out.notes.extend(notes + dae.beyond_tables())
+    if linear or not dae.nonlinearities():
+        peak = np.abs(out.q).max(axis=0) if out.q.size else np.zeros(len(out.coordinates))
+        grown = [f"{c} {1e3 * peak[k]:.3g} mm" for k, c in enumerate(out.coordinates)
+                 if c.endswith(".y") and c.split(".")[0] in {w.name for w in model.wheelsets} and peak[k] > LINEAR_LIMIT]
+        if grown:
+            why = "--linear" if linear else "no creep saturation, flange or other nonlinear element in the model"
+            out.notes.append(f"the forces are linear ({why}) and the wheelsets' lateral motion reached "
+                             f"{', '.join(grown)}: beyond the flange clearance of a real wheelset, where nothing in "
+                             "this model limits it (a variant with saturation and flanges does)")
     if not dae.compiled and not linear:
         out.notes.append("numba is not installed: the force loops ran as Python, about 15 times slower "
                          "(pip install 'railstab[fast]')")
     return out
+
+
+#: A wheelset's lateral displacement beyond which a linear run is noted as leaving what it describes, m
+#: (about a flange clearance: the bundled nonlinear variants' are 7 and 9.1 mm).
+LINEAR_LIMIT = 0.008
 
 
 def distance_run(speed, duration: float, t: float) -> float:

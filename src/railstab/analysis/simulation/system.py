@@ -139,6 +139,25 @@ class VehicleDAE:
                         if isinstance(other, GravitationalStiffness) and other.wheelset is w:
                             other.lateral_in_table = True
 
+    def nonlinearities(self) -> list[str]:
+        """What makes the forces nonlinear beyond the finite rotations (a name each): creep
+        saturation, flanges, contact tables and constraints, the nonlinear suspension elements."""
+        from ...mechanics.contact.wheelrail import FlangeContact, LinearCreep, RigidContact, WheelRailContact
+
+
+        out = []
+        for law in self.system.laws:
+            if isinstance(law, WheelRailContact) and (type(law.law) is not LinearCreep or law.table is not None):
+                out.append(f"{law.wheelset.name}: " + ("its contact table" if type(law.law) is LinearCreep
+                                                       else type(law.law).__name__))
+            elif isinstance(law, FlangeContact):
+                out.append(f"{law.wheelset.name}: its flanges")
+            elif isinstance(law, RigidContact):
+                out.append(f"{law.wheelset.name}: its contact geometry")
+            elif isinstance(law, NonlinearSuspension):
+                out.append(f"{law.connection.name}: its nonlinear elements")
+        return out
+
     def beyond_tables(self) -> list[str]:
         """Notes on the wheelsets whose shift left their contact table (their rolling radii were held at
         the table's ends: a rigid wheel climbs its rail there), and on tables with non-Hertzian shifts."""
