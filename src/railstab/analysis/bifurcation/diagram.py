@@ -387,9 +387,9 @@ def bifurcation(model, vmin, vmax, method: str = "continuation", coordinate: str
                                    "element): its periodic orbits exist at the Hopf speed only, a branch without "
                                    "amplitude law; a variant with them has one (railstab check MODEL lists the variants)")
             if field_.held:
-                result.notes.append("continuation: the rolling speed is held (the drift of the whole vehicle "
-                                    "rolling faster, which no force opposes in the linear model, is taken out of "
-                                    "each period's start, as a drive holding the speed would)")
+                result.notes.append("continuation: the rolling speed is held (the whole vehicle could roll faster "
+                                    "with no force opposing it: a drive in proportion to each body's inertia holds "
+                                    "the first body's longitudinal rate)")
             k = field_.names.index(name)
             phase = field_.names.index(name + "'")
             hopf = hopf_point(field_, result.linear_critical_speed, np.ones(field_.size))
