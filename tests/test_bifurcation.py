@@ -341,3 +341,19 @@ def test_deflating_the_trivial_multiplier_resolves_a_fold_multiplier_near_one():
         deflated.append(np.abs(others - (1 + delta)).min())
         assert np.abs(others).max() > 1.0
     assert np.median(plain) > 1e-3 and np.median(deflated) < 5e-5
+
+
+def test_a_turn_where_no_multiplier_crosses_one_is_not_a_fold():
+    # the orbits two steps before and after a fold have one multiplier more (or less) outside the
+    # circle; at a corner of a non-smooth law (a flange) the branch can turn with both sides stable
+    from railstab.analysis.bifurcation.continuation import Fold, _crossed
+    from railstab.analysis.bifurcation.periodic import PeriodicOrbit
+
+    def orbit(p, mu):
+        return PeriodicOrbit(np.zeros(2), 1.0, p, 1.0, np.array([1.0, mu], dtype=complex),
+                             others=np.array([mu], dtype=complex))
+
+    orbits = [orbit(1.0, 1.2), orbit(0.9, 1.1), orbit(0.85, 1.01), orbit(0.86, 0.99), orbit(0.9, 0.9), orbit(1.0, 0.8),
+              orbit(1.1, 0.7), orbit(1.2, 0.8), orbit(1.15, 0.8), orbit(1.1, 0.7)]
+    real, corner = Fold(0.85, 1.0, 1.0, index=3), Fold(1.2, 1.0, 1.0, index=8)
+    assert _crossed([real, corner], orbits) == [real]

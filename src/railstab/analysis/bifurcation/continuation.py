@@ -270,7 +270,13 @@ def continue_branch(field_, start: PeriodicOrbit, p_range, amplitude_index: int,
         if real and orbit.amplitude > 2.0 * max(f.amplitude for f in real):
             branch.notes.append("the continuation went on to twice the amplitude of the last fold")
             break
-    branch.folds = _turned(_significant(branch.folds), branch.orbits)
+    turned = _turned(_significant(branch.folds), branch.orbits)
+    branch.folds = _crossed(turned, branch.orbits)
+    for f in turned:
+        if f not in branch.folds:
+            branch.notes.append(f"a turn of the branch near p = {f.parameter:.6g} (amplitude {f.amplitude:.4g}) where "
+                                "no Floquet multiplier crosses +1 (the orbits on both sides have as many outside the "
+                                "circle): not a fold, the mark of a law that is not smooth there (a flange's corner)")
     branch.find_events()
     branch.evaluations = field_.evaluations - first
     return branch
@@ -286,6 +292,30 @@ def _turned(folds, orbits, relative: float = 1e-4):
         hi = folds[j + 1].index if j + 1 < len(folds) else len(orbits)
         near = [o.parameter for o in orbits[lo:hi]]
         if not near or max(abs(v - f.parameter) for v in near) > relative * max(abs(f.parameter), 1.0):
+            out.append(f)
+    return out
+
+
+def _outside(orbit) -> int | None:
+    """How many of an orbit's non-trivial multipliers are outside the unit circle (None: unknown)."""
+    m = orbit.others if orbit.others.size else None
+    if m is None:
+        if not orbit.multipliers.size:
+            return None
+        m = np.delete(orbit.multipliers, int(np.argmin(np.abs(orbit.multipliers - 1.0))))
+    return int((np.abs(m) > 1.0).sum())
+
+
+def _crossed(folds, orbits, reach: int = 2):
+    """The folds at which a multiplier crosses +1: the orbits ``reach`` steps before and after have
+    a different number of multipliers outside the circle.  A smooth fold always changes it by one;
+    a turn where it does not is a corner of a non-smooth law (kept when unknown)."""
+    out = []
+    for f in folds:
+        before = orbits[max(f.index - reach, 0)] if orbits else None
+        after = orbits[min(f.index + reach - 1, len(orbits) - 1)] if orbits else None
+        a, b = (_outside(before), _outside(after)) if before is not None else (None, None)
+        if a is None or b is None or a != b or before is after:
             out.append(f)
     return out
 
