@@ -91,3 +91,16 @@ def test_compare_draws_its_variants(cli, tmp_path):
     out = tmp_path / "cmp.png"
     code, _, err = cli("compare", "--variants", "SF,SAJ", "--plot", out)
     assert code == 0 and out.stat().st_size > 5000, err
+
+
+def test_the_stiff_limit_of_a_model_whose_rigid_joints_leave_a_zero_eigenvalue(cli):
+    # all the Cooperrider bogie's connections rigid in x and y leave a physical eigenvalue 0: its
+    # relative distance is taken against the elastic one's size (it was a division by zero), and
+    # it stays out of the fitted rate, which is the asymptotic -1 of the upper half
+    from railstab.analysis.limit import stiff_limit
+
+    lim = stiff_limit("cooperrider")
+    zero = [p for p in lim.pairs if p.constrained == 0]
+    assert zero and all(d is None or d >= 0 for p in zero for d in p.relative_distance)
+    assert lim.upper_rate == pytest.approx(-1.0, abs=0.05)
+    assert cli("limit", "cooperrider")[0] == 0 and cli("report", "cooperrider", "--limit", "--format", "json")[0] == 0

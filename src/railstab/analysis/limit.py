@@ -127,9 +127,11 @@ class StiffLimit:
 
 def _fit_rate(stiffness: np.ndarray, pairs: list[LimitPair]) -> float | None:
     """Common slope of log(distance) against log(stiffness), one intercept per pair (pooled fit);
-    distances at round-off level (< 1e-11) are left out."""
+    distances at round-off level (< 1e-11) and pairs whose constrained eigenvalue is 0 are left out."""
     xs, ys = [], []
     for pr in pairs:
+        if pr.constrained == 0:         # no relative distance to converge (the limit's eigenvalue is 0)
+            continue
         pts = [(math.log(k), math.log(d)) for k, d in zip(stiffness, pr.relative_distance)
                if d is not None and d > 1e-11]
         if len(pts) >= 2:
@@ -217,7 +219,10 @@ def stiff_limit(model: str | Model, connections: str = "*", directions=("x", "y"
             b, m, d = hit
             used.add(b.index)
             pr.elastic.append(b.eigenvalue)
-            pr.relative_distance.append(abs(b.eigenvalue - pr.constrained) / abs(pr.constrained))
+            # relative to the constrained eigenvalue; a constrained eigenvalue of exactly 0 (a motion the
+            # rigid joints leave free) takes the elastic one's size instead
+            size = abs(pr.constrained) or abs(b.eigenvalue)
+            pr.relative_distance.append(abs(b.eigenvalue - pr.constrained) / size if size else 0.0)
             pr.mac.append(m)
             # normalise like the constrained shape: its largest component 1 at argument 0
             i0 = int(np.argmax(np.abs(pr.constrained_shape)))
