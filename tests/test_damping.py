@@ -84,3 +84,19 @@ def test_min_damping_and_fail_on_unstable_on_the_command_line(cli, tmp_path):
     code, _, err = cli("study", "cooperrider", "--vary", "conicity=0.1:0.2:2", "--min-damping", "5%", "--quantity",
                        "damping")
     assert code == 2 and "--min-damping" in err
+
+
+def test_the_damping_criterion_does_not_depend_on_the_order_of_the_elements_or_round_off():
+    # the connections and wheelsets written in the reverse order, and every stiffness perturbed by
+    # 1e-12 relative: the same speed to 1e-7, the same modes left out
+    from railstab import model_from_dict
+
+    raw = dict(load_model("cooperrider").raw)
+    base = damping_limit(load_model("cooperrider"), 1.0, 100.0, "5%")
+    other = model_from_dict(dict(raw, connections=list(reversed(raw["connections"])),
+                                 wheelsets=list(reversed(raw["wheelsets"]))), source="reordered.toml")
+    other = other.with_overrides([(k, v * (1 + 1e-12)) for k, v in (("k1", 1823000.0), ("k2", 3646000.0),
+                                                                   ("k4", 182300.0), ("k6", 903350.0))])
+    res = damping_limit(other, 1.0, 100.0, "5%")
+    assert res.status == base.status and len(res.below_at_low_end) == len(base.below_at_low_end)
+    assert res.speed == pytest.approx(base.speed, rel=1e-7)
