@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import html
 import io
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -297,12 +296,6 @@ _SCRIPT = r"""
 
 def _e(x) -> str:
     return html.escape(str(x))
-
-
-def _g(x, digits: int = 4) -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return ""
-    return "0" if x == 0 else f"{x:.{digits}g}"
 
 
 def _table(head, rows, numeric=(), table_id: str | None = None) -> str:

@@ -121,6 +121,8 @@ class VehicleField:
         n, s, m = self.dae.n, self.dae.s, self.dae.m
         coords = list(self.dae.coordinates)
         self.n = n
+        #: G at the reference state (the partition and the linear prediction of the dependent coordinates).
+        self._g0 = self.dae.constraint_jacobian(np.zeros(n)) if m else np.zeros((0, n))
         #: The dependent coordinates (positions in q; none without constraints).
         self.dependent = self._partition(coords, independent) if m else np.zeros(0, dtype=int)
         free = np.setdiff1d(np.arange(n), self.dependent)
@@ -151,7 +153,7 @@ class VehicleField:
         """The dependent coordinates: a pivoted QR of G at the reference state (``independent`` last)."""
         import scipy.linalg as sla
 
-        g0 = self.dae.constraint_jacobian(np.zeros(self.n))
+        g0 = self._g0
         asked = [coords.index(c) for c in independent]
         order = [k for k in range(self.n) if k not in asked]     # candidates for q_d
         sv = np.linalg.svd(g0, compute_uv=False)
@@ -249,7 +251,7 @@ class VehicleField:
     def _positions(self, q):
         """q with its dependent coordinates moved onto g(q) = 0 (Newton from the linear prediction)."""
         d = self.dependent
-        g0 = self.dae.constraint_jacobian(np.zeros(self.n))
+        g0 = self._g0
         q = q.copy()
         q[d] = np.linalg.lstsq(g0[:, d], -(g0 @ q), rcond=None)[0]   # exact for linear constraints
         size = max(np.abs(q).max(initial=0.0), 1e-3)
