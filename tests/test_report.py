@@ -214,3 +214,39 @@ def test_a_hostile_model_name_cannot_break_the_page(cli, tmp_path):
         finally:
             browser.close()
     assert errors == []
+
+
+def test_the_report_of_random_models_is_a_whole_page():
+    # random planar models (bodies, wheelsets, springs, dampers, rigid joints): the page is built,
+    # its eigenvalue table holds every physical mode, and the top view has every body; a model the
+    # report cannot serve is refused with a RailstabError, never another exception
+    import warnings
+
+    from hypothesis import HealthCheck, assume, given, settings
+
+    from railstab.errors import RailstabError
+    from railstab.report.html import build_report
+    from test_formulations import _try_build, random_models
+
+    @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
+    @given(random_models())
+    def check(raw):
+        model = _try_build(raw)
+        assume(model is not None)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                rep = build_report(model, vmin=1.0, vmax=50.0, min_damping="5%", points=20)
+            except RailstabError:
+                return
+            page = rep.html()
+        parsed = _Tables()
+        parsed.feed(page)
+        shown = [r for r in parsed.tables["eigenvalue-table"][1:] if r[7][1] == "physical"]
+        pairs = [m for m in rep.modal.physical if m.eigenvalue.imag >= 0]
+        assert len(shown) == len(pairs)
+        view = json.loads(page.split('id="railstab-view">', 1)[1].split("</script>", 1)[0])
+        assert {b["name"] for b in view["bodies"]} == {b.name for b in model.bodies}
+        assert all(math.isfinite(b["x"]) and math.isfinite(b["y"]) for b in view["bodies"])
+
+    check()
