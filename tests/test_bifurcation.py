@@ -41,7 +41,7 @@ def _branch(field_, p_range, max_amplitude, start_amplitude=0.05):
     scale = np.ones(2)
     hopf = first_lyapunov_coefficient(field_, hopf_point(field_, 0.0, scale), scale)
     start = first_orbit(field_, hopf, start_amplitude, 0, 1, scale)
-    return hopf, continue_branch(field_, start, p_range, 0, 1, scale, ds=0.05, max_amplitude=max_amplitude)
+    return hopf, continue_branch(field_, start, p_range, 0, 1, scale, ds=0.05, ds_max=0.1, max_amplitude=max_amplitude)
 
 
 def test_the_supercritical_hopf_normal_form_has_cycles_of_radius_sqrt_mu():

@@ -238,7 +238,7 @@ def continue_branch(field_, start: PeriodicOrbit, p_range, amplitude_index: int,
             return np.concatenate([shoot.equations(y), [_t @ (y - _pred)]])
 
         try:
-            z_new, its = newton(h, None, pred, tol, max_iter=10, chord=chord)
+            z_new, its = newton(h, None, pred, tol, max_iter=10, chord=chord, broyden=True)
             jac_new = shoot.jacobian(z_new)
             t_new = _tangent(jac_new, t)
             x0, period, p = shoot.unpack(z_new)

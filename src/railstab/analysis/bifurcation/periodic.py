@@ -149,8 +149,13 @@ def peak(field_, x0, period, p, k, samples: int = 100) -> float:
     return _peak(field_, x0, period, p, k, samples)[0]
 
 
-def newton(residual, jacobian, z0, tol: float, max_iter: int = 12, chord=None):
-    """Newton (or the chord method with a fixed ``chord`` matrix) on residual(z) = 0: (z, iterations).
+def newton(residual, jacobian, z0, tol: float, max_iter: int = 12, chord=None, broyden: bool = False):
+    """Newton (or the chord method from a ``chord`` matrix) on residual(z) = 0: (z, iterations).
+
+    With ``broyden`` the chord matrix is corrected after every step by Broyden's rank-one update,
+    A += r_new s^T / (s^T s) (s the step, r_new the residual it reached; A s = -r makes this the
+    "good" update): superlinear convergence for no flow more, where the fixed chord converges
+    linearly.
 
     Raises
     ------
@@ -158,16 +163,20 @@ def newton(residual, jacobian, z0, tol: float, max_iter: int = 12, chord=None):
         When it does not converge to ``tol`` (the max-norm of the scaled step).
     """
     z = np.array(z0, dtype=float)
-    mat = chord
+    mat = None if chord is None else np.array(chord, dtype=float)
+    last = None
     for it in range(1, max_iter + 1):
         r = residual(z)
         if mat is None or chord is None:
             mat = jacobian(z)
+        elif broyden and last is not None:
+            mat = mat + np.outer(r, last) / (last @ last)
         try:
             step = np.linalg.solve(mat, -r)
         except np.linalg.LinAlgError:
             raise RequestError("the shooting equations are singular here (a fold or a branch point?)") from None
         z = z + step
+        last = step
         if np.abs(step).max() < tol:
             return z, it
     raise RequestError(f"the periodic orbit's Newton iteration did not converge in {max_iter} steps")
