@@ -5,8 +5,9 @@ G(y) = [phi_T(x0; p) - x0, x0[phase]] = 0 (n + 1 equations in n + 2 unknowns), f
 
 * a predictor along the tangent t (the null vector of dG/dy, oriented as the last one),
   y_pred = y + ds t, in variables scaled by the orbit's size, its period and the parameter;
-* a corrector: the chord method on [G(y); t . (y - y_pred)] = 0 with the Jacobian of the last
-  point (one flow per iteration), the Jacobian renewed at every point (n + 2 flows);
+* a corrector: the chord method on [G(y); t . (y - y_pred)] = 0 from the Jacobian of the last
+  point, corrected by Broyden's rank-one update after every step (one flow per iteration), the
+  Jacobian renewed at every point (n + 2 flows);
 * step control: ds halved when the corrector fails, grown by 1.5 when it converges in a few
   iterations, between ``ds_min`` and ``ds_max``;
 * folds where the tangent's parameter component changes sign, each located as the extremum of
