@@ -313,6 +313,15 @@ def test_the_flows_and_the_field_hold_the_rolling_speed_alike():
     assert field_.held and field_.drive is not None
     x0 = np.zeros(field_.size)
     x0[field_.names.index("ws1.y")], x0[field_.names.index("ws2.y")] = 4e-3, -2e-3
+    # the drive holds the car body's x rate (free, it drifts: the vehicle rolls faster or slower)
+    from railstab.analysis.simulation.solvers import IDAIntegrator
+
+    k = field_.drive[0]
+    for drive, held in ((field_.drive, True), (None, False)):
+        rates = []
+        IDAIntegrator(field_.dae, 6.0, rtol=1e-9, atol=1e-12, drive=drive).run(
+            np.linspace(0.0, 0.5, 6), *field_.split(x0), lambda i, t, q, v, u, lam: rates.append(v[k]))
+        assert (np.abs(rates).max() < 1e-9) == held and (np.abs(rates).max() > 1e-6) != held
     end = field_.flow(x0, 0.5, 6.0)
     ref = solve_ivp(lambda t, x: field_.rhs(x, 6.0), (0.0, 0.5), x0, method="Radau", rtol=1e-8, atol=1e-11).y[:, -1]
     assert np.abs(end - ref).max() < 3e-6 * np.abs(ref).max()

@@ -121,7 +121,7 @@ def table2_rows(result: ModalAnalysis, show_all: bool = False) -> list[tuple]:
     summarised cluster): [(cells, mode)].  Complex pairs on one row; the zero and spurious
     eigenvalues summarised unless show_all; damped and undamped frequency (— for a real root),
     damping as a ratio and in %."""
-    return [(row, mode) for row, mode in _rows(result, show_all)]
+    return _rows(result, show_all)
 
 
 def _rows(result: ModalAnalysis, show_all: bool):

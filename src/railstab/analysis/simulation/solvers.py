@@ -71,24 +71,19 @@ class Integrator:
         rhs = -(dae.forces(q, v, self.speed_at(t), self.distance_at(t)) + dae.internal_forces(q, u))
         if not dae.m and self.drive is None:
             return sla.solve(dae.mass, rhs, assume_a="pos"), np.zeros(0)
-        if not dae.m:           # the drive alone: [M d; e_k 0] [q''; sigma] = [rhs; 0]
-            k, d = self.drive
-            n = dae.n
-            saddle = np.zeros((n + 1, n + 1))
-            saddle[:n, :n], saddle[:n, n], saddle[n, k] = dae.mass, d, 1.0
-            sol = np.linalg.solve(saddle, np.concatenate([rhs, [0.0]]))
-            self.drive_force = float(sol[n])
-            return sol[:n], np.zeros(0)
-        g_mat = dae.constraint_jacobian(q)
-        h = 1e-6
-        scale = max(np.abs(v).max(initial=0.0), 1e-300)
-        # G' q' by a central difference of G along q' (0 for the linear constraints)
-        gdot_v = (dae.constraint_jacobian(q + h * v / scale) - dae.constraint_jacobian(q - h * v / scale)) @ v \
-            * (scale / (2 * h)) if scale > 1e-300 and not dae.linear else np.zeros(dae.m)
-        target = -gdot_v
-        if baumgarte:
-            target = target - 2 * baumgarte * (g_mat @ v) - baumgarte ** 2 * dae.constraints(q)
         n, m = dae.n, dae.m
+        if m:
+            g_mat = dae.constraint_jacobian(q)
+            h = 1e-6
+            scale = max(np.abs(v).max(initial=0.0), 1e-300)
+            # G' q' by a central difference of G along q' (0 for the linear constraints)
+            gdot_v = (dae.constraint_jacobian(q + h * v / scale) - dae.constraint_jacobian(q - h * v / scale)) @ v \
+                * (scale / (2 * h)) if scale > 1e-300 and not dae.linear else np.zeros(m)
+            target = -gdot_v
+            if baumgarte:
+                target = target - 2 * baumgarte * (g_mat @ v) - baumgarte ** 2 * dae.constraints(q)
+        else:                   # the drive alone: [M d; e_k 0] [q''; sigma] = [rhs; 0]
+            g_mat, target = np.zeros((0, n)), np.zeros(0)
         extra = 0 if self.drive is None else 1
         saddle = np.zeros((n + m + extra, n + m + extra))
         saddle[:n, :n], saddle[:n, n:n + m], saddle[n:n + m, :n] = dae.mass, g_mat.T, g_mat
